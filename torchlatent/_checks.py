@@ -1,0 +1,49 @@
+"""Input validation shared by every module: errors name the offending argument."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+DTYPE = torch.float64
+
+
+def as_tensor(value, name: str, ndim: int | Sequence[int] | None = None) -> torch.Tensor:
+    """Convert ``value`` to a float64 tensor, checking its rank and finiteness.
+
+    Raises:
+        ValueError: naming ``name`` when the rank is wrong or an entry is NaN/inf.
+    """
+    try:
+        tensor = torch.as_tensor(np.asarray(value) if not torch.is_tensor(value) else value)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name} must be an array of numbers ({err})") from None
+    if not (tensor.is_floating_point() or tensor.dtype in (torch.int32, torch.int64, torch.bool)):
+        raise ValueError(f"{name} must hold real numbers, got dtype {tensor.dtype}")
+    tensor = tensor.to(DTYPE)
+    if ndim is not None:
+        allowed = (ndim,) if isinstance(ndim, int) else tuple(ndim)
+        if tensor.dim() not in allowed:
+            ranks = " or ".join(str(a) for a in allowed)
+            raise ValueError(f"{name} must have rank {ranks}, got shape {tuple(tensor.shape)}")
+    if not torch.isfinite(tensor).all():
+        raise ValueError(f"{name} contains NaN or inf")
+    return tensor
+
+
+def check_positive_int(value, name: str, minimum: int = 1) -> int:
+    """Return ``value`` as an int, raising ValueError unless it is an integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def check_choice(value, name: str, choices: Sequence[str]) -> str:
+    """Raise ValueError unless ``value`` is one of ``choices``."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+    return value

@@ -1,0 +1,119 @@
+"""Reward surrogate and UCB acquisition on the latent box (paper Sec. II-E, Eqs. 12-13).
+
+UCB(x) = mu(x) + kappa * sigma(x) (Eq. 12) of a BoTorch ``SingleTaskGP`` fitted to
+(latent point, reward) pairs; the next sample is argmax over Omega_X (Eq. 13). BoTorch's
+``UpperConfidenceBound`` takes ``beta = kappa**2``.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import torch
+from botorch.acquisition import UpperConfidenceBound, qUpperConfidenceBound
+from botorch.fit import fit_gpytorch_mll
+from botorch.models import SingleTaskGP
+from botorch.models.transforms import Normalize, Standardize
+from botorch.optim import optimize_acqf
+from gpytorch.mlls import ExactMarginalLogLikelihood
+
+from ._checks import DTYPE, as_tensor, check_positive_int
+
+
+class LatentBO:
+    """GP-UCB over a latent box.
+
+    Args:
+        gplvm: a fitted model with ``.bounds`` (2, Q) (e.g. :class:`MIGPLVM`), or the bounds.
+        kappa: exploration weight of Eq. 12 (paper: 1).
+        num_restarts, raw_samples: ``optimize_acqf`` settings.
+        seed: seed of the acquisition optimiser; suggestion k uses ``seed + k``.
+
+    Example:
+        >>> bo = LatentBO(gplvm, kappa=1.0)
+        >>> bo.observe(X_seed, R_seed)      # (n, Q), (n,)
+        >>> x_next = bo.suggest()           # (1, Q), inside gplvm.bounds
+    """
+
+    def __init__(self, gplvm, kappa: float = 1.0, num_restarts: int = 8, raw_samples: int = 256, seed: int = 0):
+        bounds = gplvm if torch.is_tensor(gplvm) else gplvm.bounds
+        bounds = as_tensor(bounds, "bounds", ndim=2)
+        if bounds.shape[0] != 2 or not (bounds[1] >= bounds[0]).all():
+            raise ValueError(f"bounds must be (2, Q) with lower <= upper, got {bounds.tolist()}")
+        # A degenerate side would make Normalize divide by zero: widen it a little.
+        width = (bounds[1] - bounds[0]).clamp_min(1e-6)
+        centre = bounds.mean(0)
+        self.bounds = torch.stack([centre - width / 2, centre + width / 2])
+        if not kappa >= 0:
+            raise ValueError(f"kappa must be >= 0, got {kappa!r}")
+        self.kappa = float(kappa)
+        self.num_restarts = check_positive_int(num_restarts, "num_restarts")
+        self.raw_samples = check_positive_int(raw_samples, "raw_samples")
+        self.seed = int(seed)
+        q = self.bounds.shape[1]
+        self.train_X = torch.empty(0, q, dtype=DTYPE)
+        self.train_R = torch.empty(0, dtype=DTYPE)
+        self.model: SingleTaskGP | None = None
+
+    def observe(self, X, R) -> None:
+        """Add observations X (n, Q) with rewards R (n,)."""
+        X = as_tensor(X, "X", ndim=2)
+        R = as_tensor(R, "R", ndim=1).reshape(-1)
+        if X.shape[1] != self.bounds.shape[1]:
+            raise ValueError(f"X must have {self.bounds.shape[1]} columns, got {X.shape[1]}")
+        if X.shape[0] != R.shape[0]:
+            raise ValueError(f"X has {X.shape[0]} rows but R has {R.shape[0]} entries")
+        self.train_X = torch.cat([self.train_X, X])
+        self.train_R = torch.cat([self.train_R, R])
+        self.model = None
+
+    def fit(self) -> SingleTaskGP:
+        """Fit the surrogate GP to all observations (type-II ML, ``fit_gpytorch_mll``)."""
+        if self.train_X.shape[0] < 2:
+            raise ValueError(f"the surrogate needs at least 2 observations, got {self.train_X.shape[0]}")
+        model = SingleTaskGP(
+            self.train_X,
+            self.train_R.unsqueeze(-1),
+            input_transform=Normalize(self.bounds.shape[1], bounds=self.bounds),
+            outcome_transform=Standardize(1),
+        )
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*not standardized.*")
+            warnings.filterwarnings("ignore", message=".*constant.*")
+            fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
+        self.model = model
+        return model
+
+    def suggest(self, q: int = 1) -> torch.Tensor:
+        """argmax of UCB over the box (Eq. 13); q > 1 gives a joint qUCB batch.
+
+        Returns:
+            (q, Q) latent points inside ``self.bounds``.
+        """
+        q = check_positive_int(q, "q")
+        model = self.model or self.fit()
+        beta = self.kappa**2
+        if q == 1:
+            acq = UpperConfidenceBound(model, beta=beta)
+        else:
+            acq = qUpperConfidenceBound(model, beta=beta)
+        seed = self.seed + self.train_X.shape[0]
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            candidates, _ = optimize_acqf(
+                acq,
+                bounds=self.bounds,
+                q=q,
+                num_restarts=self.num_restarts,
+                raw_samples=self.raw_samples,
+                options={"seed": seed},
+            )
+        return candidates.detach().clamp(self.bounds[0], self.bounds[1])
+
+    def predict(self, X) -> tuple[torch.Tensor, torch.Tensor]:
+        """Surrogate posterior mean and standard deviation of rewards at X (M, Q): two (M,)."""
+        X = as_tensor(X, "X", ndim=2)
+        model = self.model or self.fit()
+        with torch.no_grad():
+            post = model.posterior(X)
+        return post.mean.squeeze(-1), post.variance.clamp_min(0).sqrt().squeeze(-1)

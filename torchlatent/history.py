@@ -1,0 +1,99 @@
+"""Record of a learning run: one entry per executed rollout."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+
+from ._checks import DTYPE
+
+PHASES = ("seed", "search")
+
+
+@dataclass
+class RolloutRecord:
+    """One rollout of the loop.
+
+    Attributes:
+        rollout: index over seed and search rollouts, from 0.
+        phase: ``"seed"`` (reprojected demonstration) or ``"search"`` (chosen by UCB).
+        latent: (Q,) latent point.
+        weights: (D,) decoded ProMP weights.
+        executed: (T, r) executed trajectory.
+        reward: its reward.
+        wall_time: seconds since the start of the run when the rollout finished.
+        info: task extras such as ``distance_m``.
+    """
+
+    rollout: int
+    phase: str
+    latent: torch.Tensor
+    weights: torch.Tensor
+    executed: torch.Tensor
+    reward: float
+    wall_time: float
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class History:
+    """Everything a run did, in order.
+
+    Attributes:
+        demo_rewards: (N,) rewards of the demonstrations.
+        mi: (D,) mutual information of each weight with the reward.
+        demo_latent: (N, Q) latent points of the demonstrations.
+        records: the rollouts.
+    """
+
+    demo_rewards: torch.Tensor
+    mi: torch.Tensor
+    demo_latent: torch.Tensor
+    records: list[RolloutRecord] = field(default_factory=list)
+
+    @property
+    def rewards(self) -> torch.Tensor:
+        """(n_rollouts,) rewards in rollout order."""
+        return torch.tensor([r.reward for r in self.records], dtype=DTYPE)
+
+    def best(self) -> RolloutRecord:
+        """The rollout with the highest reward."""
+        if not self.records:
+            raise ValueError("the history holds no rollouts")
+        return max(self.records, key=lambda r: r.reward)
+
+    def to_records(self) -> list[dict]:
+        """One flat dict per rollout: rollout, phase, reward, wall_time and the info entries."""
+        return [
+            {"rollout": r.rollout, "phase": r.phase, "reward": r.reward, "wall_time": r.wall_time, **r.info}
+            for r in self.records
+        ]
+
+    def save(self, path) -> None:
+        """Write the whole history as JSON."""
+        payload = {
+            "demo_rewards": self.demo_rewards.tolist(),
+            "mi": self.mi.tolist(),
+            "demo_latent": self.demo_latent.tolist(),
+            "records": [
+                {**asdict(r), "latent": r.latent.tolist(), "weights": r.weights.tolist(), "executed": r.executed.tolist()}
+                for r in self.records
+            ],
+        }
+        Path(path).write_text(json.dumps(payload))
+
+    @classmethod
+    def load(cls, path) -> "History":
+        """Read a history written by :meth:`save`."""
+        payload = json.loads(Path(path).read_text())
+        as_t = lambda x: torch.tensor(x, dtype=DTYPE)  # noqa: E731
+        records = [
+            RolloutRecord(
+                **{**r, "latent": as_t(r["latent"]), "weights": as_t(r["weights"]), "executed": as_t(r["executed"])}
+            )
+            for r in payload["records"]
+        ]
+        return cls(as_t(payload["demo_rewards"]), as_t(payload["mi"]), as_t(payload["demo_latent"]), records)

@@ -1,0 +1,172 @@
+"""Probabilistic Movement Primitives (paper Sec. II-A, Eqs. 1-2).
+
+A trajectory z_t in R^r over phase s_t in [0, 1] is z_t = Psi_t^T w + eps_z with
+Psi_t^T = I_r (x) Phi_t^T (Eq. 1), Phi_t the ``n_basis`` normalized Gaussian basis functions
+with centres spread uniformly over [0, 1]. Weight layout: all basis weights of DoF 0, then of
+DoF 1, ..., i.e. ``w.reshape(r, n_basis)[j]`` are the weights of DoF j (D = r * n_basis).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+
+from ._checks import DTYPE, as_tensor, check_positive_int
+
+
+def phase_basis(n_steps: int, n_basis: int, width: float) -> torch.Tensor:
+    """Normalized Gaussian basis Phi on ``n_steps`` phases uniformly spread over [0, 1].
+
+    phi_i(s) = exp(-(s - c_i)^2 / (2 width^2)), Phi_i(s) = phi_i(s) / sum_j phi_j(s).
+
+    Returns:
+        (n_steps, n_basis) tensor whose rows sum to one.
+    """
+    phase = torch.linspace(0.0, 1.0, n_steps, dtype=DTYPE)
+    centres = torch.linspace(0.0, 1.0, n_basis, dtype=DTYPE)
+    log_phi = -0.5 * ((phase[:, None] - centres[None, :]) / width) ** 2
+    return torch.softmax(log_phi, dim=-1)
+
+
+class ProMP:
+    """Probabilistic movement primitive with a normalized Gaussian basis over phase.
+
+    Args:
+        n_basis: basis functions per DoF (paper: 11).
+        width: standard deviation of each Gaussian in phase units; default: the centre spacing
+            1 / (n_basis - 1).
+        ridge: Tikhonov term added to Phi^T Phi in the per-demonstration least squares.
+
+    Example:
+        >>> promp = ProMP(n_basis=11)
+        >>> W = promp.fit(demos)              # demos (N, T, r) -> W (N, r * 11)
+        >>> mean_path = promp.trajectory(promp.mu_w, n_steps=200)   # (200, r)
+    """
+
+    def __init__(self, n_basis: int = 11, width: float | None = None, ridge: float = 1e-10):
+        self.n_basis = check_positive_int(n_basis, "n_basis", minimum=2)
+        self.width = 1.0 / (self.n_basis - 1) if width is None else float(width)
+        if not self.width > 0 or not math.isfinite(self.width):
+            raise ValueError(f"width must be a positive number, got {width!r}")
+        if not ridge >= 0:
+            raise ValueError(f"ridge must be >= 0, got {ridge!r}")
+        self.ridge = float(ridge)
+        self.n_dof: int | None = None
+        self.mu_w: torch.Tensor | None = None
+        self.Sigma_w: torch.Tensor | None = None
+        self.Sigma_z: torch.Tensor | None = None
+
+    @property
+    def n_weights(self) -> int:
+        """D = r * n_basis."""
+        self._require_fit()
+        return self.n_dof * self.n_basis
+
+    def basis(self, n_steps: int) -> torch.Tensor:
+        """Phi on ``n_steps`` uniformly spaced phases: (n_steps, n_basis)."""
+        return phase_basis(check_positive_int(n_steps, "n_steps", minimum=2), self.n_basis, self.width)
+
+    def fit(self, trajectories) -> torch.Tensor:
+        """Fit weights per demonstration and the ML weight distribution (Eqs. 1-2).
+
+        Args:
+            trajectories: (N, T, r) tensor, or a sequence of N (T_n, r) tensors of different
+                lengths; each is mapped to phase [0, 1] over its own length.
+
+        Returns:
+            W: (N, r * n_basis) least-squares weights. Also stores ``mu_w`` (D,), ``Sigma_w``
+            (D, D) and ``Sigma_z`` (r, r), the maximum-likelihood estimates.
+        """
+        demos = _as_demo_list(trajectories, "trajectories")
+        n_dof = demos[0].shape[1]
+        weights, residuals = [], []
+        for demo in demos:
+            phi = self.basis(demo.shape[0])
+            gram = phi.T @ phi + self.ridge * torch.eye(self.n_basis, dtype=DTYPE)
+            coeffs = torch.cholesky_solve(phi.T @ demo, torch.linalg.cholesky(gram))  # (n_basis, r)
+            weights.append(coeffs.T.reshape(-1))
+            residuals.append(demo - phi @ coeffs)
+        W = torch.stack(weights)
+        resid = torch.cat(residuals)
+        self.n_dof = n_dof
+        self.mu_w = W.mean(0)
+        centred = W - self.mu_w
+        self.Sigma_w = centred.T @ centred / W.shape[0]
+        self.Sigma_z = resid.T @ resid / resid.shape[0]
+        return W
+
+    def trajectory(self, weights, n_steps: int) -> torch.Tensor:
+        """Mean trajectory Psi^T w for weights (..., D): returns (..., n_steps, r)."""
+        self._require_fit()
+        w = as_tensor(weights, "weights")
+        if w.dim() == 0 or w.shape[-1] != self.n_weights:
+            raise ValueError(f"weights must have last dimension {self.n_weights}, got shape {tuple(w.shape)}")
+        coeffs = w.reshape(*w.shape[:-1], self.n_dof, self.n_basis)
+        return torch.einsum("tf,...rf->...tr", self.basis(n_steps), coeffs)
+
+    def sample(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Draw ``n`` weight vectors from N(mu_w, Sigma_w): returns (n, D)."""
+        self._require_fit()
+        n = check_positive_int(n, "n")
+        chol = _psd_cholesky(self.Sigma_w)
+        eps = torch.randn(n, self.n_weights, dtype=DTYPE, generator=generator)
+        return self.mu_w + eps @ chol.T
+
+    def log_prob(self, trajectory) -> torch.Tensor:
+        """Log density of a trajectory under Eq. 2, summed over its time steps.
+
+        p(z_t) = N(z_t | Psi_t^T mu_w, Sigma_z + Psi_t^T Sigma_w Psi_t), steps taken independent.
+
+        Args:
+            trajectory: (..., T, r).
+
+        Returns:
+            (...) log densities.
+        """
+        self._require_fit()
+        z = as_tensor(trajectory, "trajectory")
+        if z.dim() < 2 or z.shape[-1] != self.n_dof:
+            raise ValueError(f"trajectory must have shape (..., T, {self.n_dof}), got {tuple(z.shape)}")
+        phi = self.basis(z.shape[-2])  # (T, F)
+        mean = self.trajectory(self.mu_w, z.shape[-2])  # (T, r)
+        eye = torch.eye(self.n_dof, dtype=DTYPE)
+        psi = torch.einsum("rs,tf->trsf", eye, phi).reshape(phi.shape[0], self.n_dof, -1)  # (T, r, D)
+        cov = self.Sigma_z + psi @ self.Sigma_w @ psi.transpose(-1, -2)
+        cov = cov + 1e-12 * eye
+        dist = torch.distributions.MultivariateNormal(mean, covariance_matrix=cov)
+        return dist.log_prob(z).sum(-1)
+
+    def _require_fit(self) -> None:
+        if self.mu_w is None:
+            raise RuntimeError("ProMP is not fitted: call fit(trajectories) first")
+
+
+def _psd_cholesky(matrix: torch.Tensor) -> torch.Tensor:
+    jitter = 1e-12 * matrix.diagonal().mean().clamp_min(1e-12)
+    eye = torch.eye(matrix.shape[0], dtype=matrix.dtype)
+    for _ in range(8):
+        chol, info = torch.linalg.cholesky_ex(matrix + jitter * eye)
+        if info == 0:
+            return chol
+        jitter *= 100
+    raise ValueError("Sigma_w is not positive semi-definite")
+
+
+def _as_demo_list(trajectories, name: str) -> list[torch.Tensor]:
+    """Validate demonstrations given as (N, T, r) or a sequence of (T_n, r)."""
+    if torch.is_tensor(trajectories) or not isinstance(trajectories, Sequence):
+        stacked = as_tensor(trajectories, name, ndim=3)
+        demos = list(stacked.unbind(0))
+    else:
+        demos = [as_tensor(d, f"{name}[{i}]", ndim=2) for i, d in enumerate(trajectories)]
+    if not demos:
+        raise ValueError(f"{name} is empty")
+    n_dof = demos[0].shape[1]
+    for i, demo in enumerate(demos):
+        if demo.shape[1] != n_dof:
+            raise ValueError(f"{name}[{i}] has {demo.shape[1]} DoF, expected {n_dof} like {name}[0]")
+        if demo.shape[0] < 2:
+            raise ValueError(f"{name}[{i}] needs at least 2 time steps, got {demo.shape[0]}")
+    return demos

@@ -1,0 +1,6 @@
+"""Tasks the learning loop can act in."""
+
+from .feeding import FeedingTask
+from .point_reach import PointReachTask
+
+__all__ = ["FeedingTask", "PointReachTask"]

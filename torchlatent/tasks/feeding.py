@@ -1,0 +1,166 @@
+"""The paper's feeding task on the simulated WAM (Sec. IV, Eq. 18).
+
+A spoon-holding WAM moves from a start area over the table to the mannequin's mouth. The reward
+of a path is R = -||p_low - c_bowl||^2 (metres), p_low the lowest point of the ee path and c_bowl
+the bowl centre. ``rollout`` solves IK of the commanded Cartesian path, tracks it in MuJoCo and
+scores the path the ee actually followed (FK of the measured joint angles).
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .._checks import DTYPE, as_tensor, check_positive_int
+from ..sim.execute import JointExecutor
+from ..sim.ik import UnreachableError, solve_ik
+from ..sim.kinematics import WamKinematics
+from ..sim.model import ASSETS, load_model, joint_limits
+from ..task import Rollout
+from .motion import smooth_bump, via_point_path
+from .point_reach import lowest_point_reward
+
+DEFAULT_BOWL = (0.55, 0.05, 0.02)
+DEFAULT_DEMOS = ASSETS / "feeding" / "demos.npz"
+# Reward of an execution whose simulation diverged: as if the lowest point were 1 m away.
+PENALTY_REWARD = -1.0
+# Preferred posture of the redundant arm: elbow up, spoon over the table.
+Q_REST = (0.3, 0.9, 0.0, 1.9, 0.0, 0.5, 0.0)
+START_AREA = ((0.35, -0.35, 0.30), 0.04)  # centre, half-width (m)
+MOUTH_APPROACH = (0.0, -0.03, 0.0)  # end point relative to the mouth site
+
+
+class FeedingTask:
+    """Feeding on the simulated Barrett WAM.
+
+    Args:
+        bowl: (x, y, z) of the bowl centre in the robot base frame, metres; must be reachable.
+        seed: seed of the demonstrator.
+        duration: seconds each trajectory takes.
+        ik_tolerance: IK accuracy per point, metres.
+
+    Example:
+        >>> task = FeedingTask(bowl=(0.55, 0.05, 0.02))
+        >>> demos = task.load_demonstrations()        # (50, 150, 3), the shipped default set
+        >>> task.rollout(demos[0]).info["distance_m"]
+    """
+
+    n_dof = 3
+
+    def __init__(self, bowl=DEFAULT_BOWL, seed: int = 0, duration: float = 3.0, ik_tolerance: float = 1e-4):
+        self.model = load_model()
+        self.kinematics = WamKinematics()
+        self.limits = torch.tensor(joint_limits(self.model), dtype=DTYPE)
+        self.q_rest = torch.tensor(Q_REST, dtype=DTYPE)
+        self.executor = JointExecutor(self.model)
+        if not duration > 0:
+            raise ValueError(f"duration must be positive, got {duration!r}")
+        self.duration = float(duration)
+        self.ik_tolerance = float(ik_tolerance)
+        self.seed = int(seed)
+        self.bowl = as_tensor(bowl, "bowl", ndim=1)
+        if self.bowl.shape != (3,):
+            raise ValueError(f"bowl must be (x, y, z), got shape {tuple(self.bowl.shape)}")
+        try:
+            solve_ik(self.kinematics, self.bowl[None], self.limits, self.q_rest, tolerance=ik_tolerance, strict=True)
+        except UnreachableError:
+            raise ValueError(f"bowl {self.bowl.tolist()} is out of the arm's reach") from None
+        self._place_bowl()
+        self.mouth = torch.tensor(self.model.site("mouth").pos + self.model.body("mannequin").pos, dtype=DTYPE)
+
+    def _place_bowl(self) -> None:
+        bowl_body = self.model.body("bowl")
+        self.model.body_pos[bowl_body.id] = self.bowl.numpy() - self.model.site("bowl_center").pos
+
+    def _check(self, trajectory, name: str = "trajectory") -> torch.Tensor:
+        path = as_tensor(trajectory, name, ndim=2)
+        if path.shape[1] != 3 or path.shape[0] < 2:
+            raise ValueError(f"{name} must have shape (T >= 2, 3), got {tuple(path.shape)}")
+        return path
+
+    def reward(self, trajectory) -> float:
+        """Eq. 18 reward of a recorded (T, 3) ee path."""
+        return lowest_point_reward(self._check(trajectory), self.bowl)[0]
+
+    def distance(self, trajectory) -> float:
+        """Distance of a path's lowest point to the bowl centre, metres."""
+        return lowest_point_reward(self._check(trajectory), self.bowl)[1]
+
+    def joint_path(self, trajectory) -> torch.Tensor:
+        """IK of a (T, 3) ee path: (T, 7) joint angles (closest posture where out of reach)."""
+        return solve_ik(self.kinematics, self._check(trajectory), self.limits, self.q_rest,
+                        tolerance=self.ik_tolerance).q
+
+    def rollout(self, trajectory) -> Rollout:
+        """Execute a commanded (T, 3) ee path in MuJoCo and score the executed path.
+
+        Points out of reach are commanded at the closest posture IK finds (``info["ik_error_m"]``
+        is the largest miss). A diverging simulation returns ``PENALTY_REWARD`` with a warning.
+        """
+        path = self._check(trajectory)
+        ik = solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance)
+        execution = self.executor.run(ik.q.numpy(), self.duration)
+        info = {"ik_error_m": ik.error.max().item(), "diverged": execution.diverged}
+        if execution.diverged:
+            warnings.warn("simulation diverged; the rollout gets the penalty reward", RuntimeWarning, stacklevel=2)
+            executed = path.clone()
+            return Rollout(executed, PENALTY_REWARD, {**info, "distance_m": float(np.sqrt(-PENALTY_REWARD))})
+        executed = self.kinematics.position(torch.from_numpy(execution.q))
+        reward, distance = lowest_point_reward(executed, self.bowl)
+        info["distance_m"] = distance
+        info["tracking_error_m"] = (executed - path).norm(dim=-1).max().item()
+        return Rollout(executed, reward, info)
+
+    def demonstrations(self, n: int = 50, n_steps: int = 150, seed: int | None = None) -> torch.Tensor:
+        """Kinesthetic-like demonstrations, executed on the simulated arm: (n, n_steps, 3).
+
+        Each demo is a minimum-jerk motion start -> food -> mouth: the start is drawn in the start
+        area, the food lies on the table 3-15 cm from the bowl centre (in any direction, 0-4 cm
+        high), reached at a random time in [0.4, 0.6] of the motion, and two random lateral
+        bumps vary the shape. The recorded demo is the path the robot executed.
+        """
+        n = check_positive_int(n, "n")
+        n_steps = check_positive_int(n_steps, "n_steps", minimum=10)
+        g = torch.Generator().manual_seed(self.seed if seed is None else int(seed))
+        rand = lambda *shape: torch.rand(*shape, dtype=DTYPE, generator=g)  # noqa: E731
+        centre, half = START_AREA
+        start_centre = torch.tensor(centre, dtype=DTYPE)
+        end_centre = self.mouth + torch.tensor(MOUTH_APPROACH, dtype=DTYPE)
+        demos = []
+        while len(demos) < n:
+            radius = 0.03 + 0.12 * rand(1).item()
+            angle = 2 * torch.pi * rand(1).item()
+            food = torch.tensor([self.bowl[0] + radius * np.cos(angle), self.bowl[1] + radius * np.sin(angle),
+                                 0.04 * rand(1).item()], dtype=DTYPE)
+            points = torch.stack([start_centre + half * (2 * rand(3) - 1), food, end_centre + 0.03 * (2 * rand(3) - 1)])
+            times = torch.tensor([0.0, 0.4 + 0.2 * rand(1).item(), 1.0], dtype=DTYPE)
+            path = via_point_path(points, times, n_steps)
+            for axis in (0, 1):
+                path[:, axis] += 0.06 * (rand(1).item() - 0.5) * smooth_bump(n_steps, 0.2 + 0.6 * rand(1).item(), 0.12)
+            path[:, 2] = torch.maximum(path[:, 2], food[2].expand(n_steps))  # the scoop stays the lowest point
+            ik = solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance)
+            if not ik.reachable.all():
+                continue
+            rollout = self.rollout(path)
+            if rollout.info["diverged"]:
+                continue
+            demos.append(rollout.executed)
+        return torch.stack(demos)
+
+    def load_demonstrations(self, path: Path = DEFAULT_DEMOS) -> torch.Tensor:
+        """The shipped default demonstrations (N, T, 3) (``make_default_demos`` writes them)."""
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"path {path} does not exist; regenerate it with `torchlatent demos`")
+        return torch.from_numpy(np.load(path)["demos"]).to(DTYPE)
+
+
+def make_default_demos(path: Path = DEFAULT_DEMOS, n: int = 50, seed: int = 0) -> torch.Tensor:
+    """Generate the default feeding demos (default bowl, ``seed``) and write them to ``path``."""
+    task = FeedingTask(seed=seed)
+    demos = task.demonstrations(n)
+    np.savez_compressed(path, demos=demos.numpy(), bowl=task.bowl.numpy(), seed=seed, duration=task.duration)
+    return demos
