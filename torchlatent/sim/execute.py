@@ -15,6 +15,11 @@ import numpy as np
 
 from .model import JOINT_NAMES
 
+# MuJoCo warnings that mean the state blew up (MuJoCo then resets the data and carries on).
+INSTABILITY_WARNINGS = tuple(
+    int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                      mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+)
 KP = np.array([900.0, 2500.0, 600.0, 500.0, 50.0, 50.0, 8.0])
 KD = np.array([10.0, 20.0, 5.0, 2.0, 0.5, 0.5, 0.05])
 
@@ -25,7 +30,7 @@ class Execution:
 
     Attributes:
         q: (T, 7) measured joint angles at the reference's sample times.
-        diverged: True if the state became non-finite or MuJoCo flagged bad accelerations.
+        diverged: True if the state became non-finite or MuJoCo flagged an unstable simulation.
         n_steps: simulation steps taken.
     """
 
@@ -85,7 +90,7 @@ class JointExecutor:
                    + self.kd * (qd_c[step] - d.qvel[self.dofadr]))
             d.ctrl[:] = np.clip(tau, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
             mujoco.mj_step(m, d)
-            if not np.isfinite(d.qpos).all() or d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            if not np.isfinite(d.qpos).all() or any(d.warning[w].number > 0 for w in INSTABILITY_WARNINGS):
                 diverged = True
                 measured[next_sample:] = np.nan
                 break

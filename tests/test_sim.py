@@ -1,0 +1,145 @@
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from torchlatent.sim.execute import JointExecutor
+from torchlatent.sim.ik import UnreachableError, solve_ik
+from torchlatent.sim.kinematics import WamKinematics, mujoco_site_position
+from torchlatent.sim.model import joint_limits, load_model
+from torchlatent.tasks import FeedingTask
+from torchlatent.tasks.motion import via_point_path
+
+# Standard DH table of the 7-DoF WAM (a, alpha, d), Barrett WAM manual Table 5.
+DH = [(0, -np.pi / 2, 0), (0, np.pi / 2, 0), (0.045, -np.pi / 2, 0.55), (-0.045, np.pi / 2, 0),
+      (0, -np.pi / 2, 0.30), (0, np.pi / 2, 0), (0, 0, 0.06)]
+SHOULDER_HEIGHT = 0.346  # base frame -> DH frame 0
+SPOON = 0.12  # ee site past the flange (DH frame 7), along its z axis
+
+
+def dh_ee_position(q):
+    T = np.eye(4)
+    T[2, 3] = SHOULDER_HEIGHT
+    for (a, alpha, d), theta in zip(DH, q):
+        ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
+        T = T @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1]])
+    return (T @ np.array([0, 0, SPOON, 1.0]))[:3]
+
+
+@pytest.fixture(scope="module")
+def setup():
+    model = load_model()
+    limits = torch.tensor(joint_limits(model), dtype=torch.float64)
+    g = torch.Generator().manual_seed(0)
+    q = limits[0] + (limits[1] - limits[0]) * torch.rand(100, 7, generator=g, dtype=torch.float64)
+    return model, WamKinematics(), limits, q
+
+
+def test_pytorch_kinematics_matches_mujoco(setup):
+    model, kin, _, q = setup
+    assert (kin.position(q) - mujoco_site_position(model, q)).abs().max() < 1e-6
+
+
+def test_model_matches_published_dh_table(setup):
+    _, kin, _, q = setup
+    dh = torch.tensor(np.stack([dh_ee_position(row) for row in q.numpy()]))
+    assert (kin.position(q) - dh).abs().max() < 1e-6
+
+
+def test_jacobian_matches_finite_differences(setup):
+    _, kin, _, q = setup
+    J = kin.jacobian(q[:5])
+    eps = 1e-4
+    for j in range(7):
+        dq = torch.zeros(7, dtype=torch.float64)
+        dq[j] = eps
+        fd = (kin.position(q[:5] + dq) - kin.position(q[:5] - dq)) / (2 * eps)
+        assert (fd - J[..., j]).abs().max() < 1e-5
+
+
+def feeding_path(n_steps=150):
+    points = torch.tensor([[0.35, -0.35, 0.30], [0.5, 0.1, 0.02], [0.3, 0.48, 0.37]], dtype=torch.float64)
+    return via_point_path(points, torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64), n_steps)
+
+
+def test_ik_then_fk_reproduces_a_reachable_path(setup):
+    _, kin, limits, _ = setup
+    path = feeding_path()
+    result = solve_ik(kin, path, limits, torch.tensor([0.3, 0.9, 0, 1.9, 0, 0.5, 0], dtype=torch.float64))
+    assert result.reachable.all()
+    assert (kin.position(result.q) - path).norm(dim=-1).max() < 1e-3
+    assert ((result.q >= limits[0]) & (result.q <= limits[1])).all()
+    assert (result.q[1:] - result.q[:-1]).abs().max() < 0.1  # continuous along the path
+
+
+def test_unreachable_point_is_reported(setup):
+    _, kin, limits, _ = setup
+    far = torch.tensor([[2.0, 0.0, 0.3]], dtype=torch.float64)
+    result = solve_ik(kin, far, limits, torch.zeros(7, dtype=torch.float64))
+    assert not result.reachable.any()
+    with pytest.raises(UnreachableError, match="out of reach"):
+        solve_ik(kin, far, limits, torch.zeros(7, dtype=torch.float64), strict=True)
+
+
+@pytest.fixture(scope="module")
+def task():
+    return FeedingTask()
+
+
+def test_execution_tracks_the_commanded_path(task):
+    path = feeding_path()
+    rollout = task.rollout(path)
+    assert not rollout.info["diverged"]
+    assert rollout.info["tracking_error_m"] < 5e-3
+    assert rollout.executed.shape == (150, 3)
+    assert rollout.reward == pytest.approx(-rollout.info["distance_m"] ** 2)
+
+
+def test_executing_a_demo_joint_path_tracks_it(task):
+    demo = task.load_demonstrations()[0]
+    q_ref = task.joint_path(demo)
+    execution = JointExecutor(task.model).run(q_ref.numpy(), task.duration)
+    executed = task.kinematics.position(torch.from_numpy(execution.q))
+    assert (executed - task.kinematics.position(q_ref)).norm(dim=-1).max() < 5e-3
+
+
+def test_reward_is_eq18(task):
+    path = feeding_path()
+    lowest = path[path[:, 2].argmin()]
+    assert task.reward(path) == pytest.approx(-((lowest - task.bowl) ** 2).sum().item())
+
+
+def test_shipped_demos(task):
+    demos = task.load_demonstrations()
+    assert demos.shape == (50, 150, 3)
+    distances = torch.tensor([task.distance(d) for d in demos])
+    assert distances.min() > 0.01  # none aimed at the bowl
+    assert distances.max() - distances.min() > 0.08  # a wide spread of rewards
+    assert torch.isfinite(demos).all()
+
+
+def test_demonstrations_are_repeatable(task):
+    a = task.demonstrations(2, seed=5)
+    b = FeedingTask().demonstrations(2, seed=5)
+    assert torch.equal(a, b)
+
+
+def test_bad_input(task):
+    with pytest.raises(ValueError, match="out of the arm's reach"):
+        FeedingTask(bowl=(3.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="bowl must be"):
+        FeedingTask(bowl=(0.5, 0.0))
+    with pytest.raises(ValueError, match="trajectory contains NaN"):
+        task.rollout(torch.full((10, 3), float("nan")))
+    with pytest.raises(ValueError, match="trajectory must have shape"):
+        task.rollout(torch.zeros(10, 7))
+
+
+def test_diverging_simulation_gives_penalty_and_warning():
+    task = FeedingTask()
+    task.model.actuator_ctrlrange[:] = [-1e12, 1e12]
+    task.executor = JointExecutor(task.model, kp=np.full(7, 1e10), kd=np.full(7, 1e8))
+    with pytest.warns(RuntimeWarning, match="diverged"):
+        rollout = task.rollout(feeding_path())
+    assert rollout.reward == -1.0 and rollout.info["diverged"]
