@@ -1,5 +1,3 @@
-import hashlib
-import json
 import subprocess
 import sys
 
@@ -7,6 +5,7 @@ import pytest
 import torch
 
 from torchlatent import History, Rollout, Task, run_latent_bo
+from torchlatent.replay import ReplayMismatchError, ReplayTask
 from torchlatent.tasks import PointReachTask
 
 
@@ -27,6 +26,7 @@ def test_history_contents(small_run):
     assert history.mi.shape == (33,)
     record = history.records[0]
     assert record.latent.shape == (2,) and record.weights.shape == (33,) and record.executed.shape == (60, 3)
+    assert record.commanded.shape == (60, 3)
     rows = history.to_records()
     assert {"rollout", "phase", "reward", "distance_m"} <= rows[0].keys()
     times = [r.wall_time for r in history.records]
@@ -60,9 +60,9 @@ def test_save_load_round_trip(small_run, tmp_path):
     assert torch.equal(loaded.mi, history.mi)
 
 
-def test_resume_replays_without_executing(small_run):
+def test_replay_task_resumes_without_executing(small_run):
     task, demos, history = small_run
-    partial = History(history.demo_rewards, history.mi, history.demo_latent, history.records[:5])
+    recorded = [(r.commanded, Rollout(r.executed, r.reward, r.info)) for r in history.records[:5]]
     calls = []
 
     class CountingTask(PointReachTask):
@@ -70,10 +70,17 @@ def test_resume_replays_without_executing(small_run):
             calls.append(1)
             return super().rollout(trajectory)
 
-    resumed = run_latent_bo(CountingTask(), demos, n_iterations=4, latent_dim=2, n_seed=4, seed=0,
-                            resume=partial, progress=False)
-    assert len(calls) == 3
+    replay = ReplayTask(CountingTask(), recorded)
+    resumed = run_latent_bo(replay, demos, n_iterations=4, latent_dim=2, n_seed=4, seed=0, progress=False)
+    assert len(calls) == 3 and not replay.replaying
     assert [r.reward for r in resumed.records] == [r.reward for r in history.records]
+
+
+def test_replay_task_detects_a_different_run(small_run):
+    task, demos, history = small_run
+    recorded = [(r.commanded, Rollout(r.executed, r.reward, r.info)) for r in history.records]
+    with pytest.raises(ReplayMismatchError, match="rollout 0"):
+        run_latent_bo(ReplayTask(task, recorded), demos, 4, latent_dim=2, n_seed=4, seed=1, progress=False)
 
 
 def test_callback_sees_every_rollout():

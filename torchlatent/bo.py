@@ -2,7 +2,9 @@
 
 UCB(x) = mu(x) + kappa * sigma(x) (Eq. 12) of a BoTorch ``SingleTaskGP`` fitted to
 (latent point, reward) pairs; the next sample is argmax over Omega_X (Eq. 13). BoTorch's
-``UpperConfidenceBound`` takes ``beta = kappa**2``.
+``UpperConfidenceBound`` takes ``beta = kappa**2``. The same class runs BO on any box, e.g.
+the full weight space of the ``bo-full`` baseline, where ``acquisition="logei"`` (log expected
+improvement) suits the higher dimension better than UCB.
 """
 
 from __future__ import annotations
@@ -10,14 +12,16 @@ from __future__ import annotations
 import warnings
 
 import torch
-from botorch.acquisition import UpperConfidenceBound, qUpperConfidenceBound
+from botorch.acquisition import LogExpectedImprovement, UpperConfidenceBound, qLogExpectedImprovement, qUpperConfidenceBound
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
 from botorch.models.transforms import Normalize, Standardize
 from botorch.optim import optimize_acqf
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
-from ._checks import DTYPE, as_tensor, check_positive_int
+from ._checks import DTYPE, as_tensor, check_choice, check_positive_int
+
+ACQUISITIONS = ("ucb", "logei")
 
 
 class LatentBO:
@@ -28,6 +32,7 @@ class LatentBO:
         kappa: exploration weight of Eq. 12 (paper: 1).
         num_restarts, raw_samples: ``optimize_acqf`` settings.
         seed: seed of the acquisition optimiser; suggestion k uses ``seed + k``.
+        acquisition: ``"ucb"`` (the paper's, default) or ``"logei"``.
 
     Example:
         >>> bo = LatentBO(gplvm, kappa=1.0)
@@ -35,7 +40,8 @@ class LatentBO:
         >>> x_next = bo.suggest()           # (1, Q), inside gplvm.bounds
     """
 
-    def __init__(self, gplvm, kappa: float = 1.0, num_restarts: int = 8, raw_samples: int = 256, seed: int = 0):
+    def __init__(self, gplvm, kappa: float = 1.0, num_restarts: int = 8, raw_samples: int = 256, seed: int = 0,
+                 acquisition: str = "ucb"):
         bounds = gplvm if torch.is_tensor(gplvm) else gplvm.bounds
         bounds = as_tensor(bounds, "bounds", ndim=2)
         if bounds.shape[0] != 2 or not (bounds[1] >= bounds[0]).all():
@@ -50,6 +56,7 @@ class LatentBO:
         self.num_restarts = check_positive_int(num_restarts, "num_restarts")
         self.raw_samples = check_positive_int(raw_samples, "raw_samples")
         self.seed = int(seed)
+        self.acquisition = check_choice(acquisition, "acquisition", ACQUISITIONS)
         q = self.bounds.shape[1]
         self.train_X = torch.empty(0, q, dtype=DTYPE)
         self.train_R = torch.empty(0, dtype=DTYPE)
@@ -85,18 +92,19 @@ class LatentBO:
         return model
 
     def suggest(self, q: int = 1) -> torch.Tensor:
-        """argmax of UCB over the box (Eq. 13); q > 1 gives a joint qUCB batch.
+        """argmax of the acquisition over the box (Eq. 13); q > 1 gives a joint batch (qUCB).
 
         Returns:
             (q, Q) latent points inside ``self.bounds``.
         """
         q = check_positive_int(q, "q")
         model = self.model or self.fit()
-        beta = self.kappa**2
-        if q == 1:
-            acq = UpperConfidenceBound(model, beta=beta)
+        if self.acquisition == "ucb":
+            beta = self.kappa**2
+            acq = UpperConfidenceBound(model, beta=beta) if q == 1 else qUpperConfidenceBound(model, beta=beta)
         else:
-            acq = qUpperConfidenceBound(model, beta=beta)
+            best = self.train_R.max()
+            acq = LogExpectedImprovement(model, best_f=best) if q == 1 else qLogExpectedImprovement(model, best_f=best)
         seed = self.seed + self.train_X.shape[0]
         with torch.random.fork_rng():
             torch.manual_seed(seed)

@@ -11,6 +11,7 @@ import torch
 from ._checks import DTYPE
 
 PHASES = ("seed", "search")
+TENSOR_FIELDS = ("latent", "weights", "executed", "commanded")
 
 
 @dataclass
@@ -20,9 +21,11 @@ class RolloutRecord:
     Attributes:
         rollout: index over seed and search rollouts, from 0.
         phase: ``"seed"`` (reprojected demonstration) or ``"search"`` (chosen by UCB).
-        latent: (Q,) latent point.
+        latent: the point the method chose in its search space: (Q,) for the latent methods,
+            (D,) weights for the baselines that search the weights directly.
         weights: (D,) decoded ProMP weights.
         executed: (T, r) executed trajectory.
+        commanded: (T, r) trajectory sent to the task (the ProMP trajectory of ``weights``).
         reward: its reward.
         wall_time: seconds since the start of the run when the rollout finished.
         info: task extras such as ``distance_m``.
@@ -33,6 +36,7 @@ class RolloutRecord:
     latent: torch.Tensor
     weights: torch.Tensor
     executed: torch.Tensor
+    commanded: torch.Tensor
     reward: float
     wall_time: float
     info: dict = field(default_factory=dict)
@@ -44,14 +48,14 @@ class History:
 
     Attributes:
         demo_rewards: (N,) rewards of the demonstrations.
-        mi: (D,) mutual information of each weight with the reward.
-        demo_latent: (N, Q) latent points of the demonstrations.
+        mi: (D,) mutual information of each weight with the reward (latent methods only).
+        demo_latent: (N, Q) latent points of the demonstrations (latent methods only).
         records: the rollouts.
     """
 
     demo_rewards: torch.Tensor
-    mi: torch.Tensor
-    demo_latent: torch.Tensor
+    mi: torch.Tensor | None = None
+    demo_latent: torch.Tensor | None = None
     records: list[RolloutRecord] = field(default_factory=list)
 
     @property
@@ -76,10 +80,10 @@ class History:
         """Write the whole history as JSON."""
         payload = {
             "demo_rewards": self.demo_rewards.tolist(),
-            "mi": self.mi.tolist(),
-            "demo_latent": self.demo_latent.tolist(),
+            "mi": None if self.mi is None else self.mi.tolist(),
+            "demo_latent": None if self.demo_latent is None else self.demo_latent.tolist(),
             "records": [
-                {**asdict(r), "latent": r.latent.tolist(), "weights": r.weights.tolist(), "executed": r.executed.tolist()}
+                {**asdict(r), **{k: getattr(r, k).tolist() for k in TENSOR_FIELDS}}
                 for r in self.records
             ],
         }
@@ -89,10 +93,10 @@ class History:
     def load(cls, path) -> "History":
         """Read a history written by :meth:`save`."""
         payload = json.loads(Path(path).read_text())
-        as_t = lambda x: torch.tensor(x, dtype=DTYPE)  # noqa: E731
+        as_t = lambda x: None if x is None else torch.tensor(x, dtype=DTYPE)  # noqa: E731
         records = [
             RolloutRecord(
-                **{**r, "latent": as_t(r["latent"]), "weights": as_t(r["weights"]), "executed": as_t(r["executed"])}
+                **{**r, **{k: as_t(r[k]) for k in TENSOR_FIELDS}}
             )
             for r in payload["records"]
         ]

@@ -1,0 +1,17 @@
+# The main job: MI-GPLVM + UCB on the simulated feeding task (paper Sec. IV).
+seed: 0
+budget: 40            # search rollouts after the seed rollouts
+task:
+  name: feeding
+  bowl: [0.55, 0.05, 0.02]   # bowl centre in the robot base frame, metres
+  n_demos: 50
+  demos: default      # the shipped assets/feeding/demos.npz
+method:
+  name: mi-gplvm
+  latent_dim: 4       # Q
+  n_basis: 11         # Gaussians per axis: D = 33
+  kappa: 1.0          # UCB exploration weight
+  n_seed: 10          # reprojected demos that seed the surrogate
+output:
+  dir: runs/feeding
+  plots: true

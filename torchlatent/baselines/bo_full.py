@@ -1,0 +1,43 @@
+"""Bayesian optimisation on all D ProMP weights, without a latent space.
+
+BoTorch's ``SingleTaskGP`` with its default dimension-scaled lengthscale prior (which keeps plain
+GP-BO competitive in tens of dimensions) and log expected improvement, on the box spanned by the
+demonstrations' weights, seeded like the latent methods with ``n_seed`` demonstrations.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .._checks import check_positive_int
+from ..bo import LatentBO
+from ..history import History
+from ..rollouts import Callback, DemoSet, RolloutRecorder
+from ..runtime import seeded, torch_threads
+from ..task import Task
+
+
+def run_bo_full(task: Task, demos, n_iterations: int, n_seed: int = 10, seed: int = 0, n_basis: int = 11,
+                acquisition: str = "logei", kappa: float = 1.0, callback: Callback | None = None,
+                progress: bool = True) -> History:
+    """``n_seed`` demos executed as they are, then ``n_iterations`` BO rollouts in weight space."""
+    n_iterations = check_positive_int(n_iterations, "n_iterations", minimum=0)
+    n_seed = check_positive_int(n_seed, "n_seed", minimum=2)
+    with torch_threads(), seeded(seed):
+        data = DemoSet(task, demos, n_basis)
+        if n_seed > len(data):
+            raise ValueError(f"n_seed={n_seed} exceeds the number of demos {len(data)}")
+        history = History(data.rewards)
+        execute = RolloutRecorder(task, data.promp, data.n_steps, history, n_seed + n_iterations, callback, progress)
+        box = torch.stack([data.weights.min(0).values, data.weights.max(0).values])
+        bo = LatentBO(box, kappa=kappa, seed=seed, acquisition=acquisition, num_restarts=4, raw_samples=512)
+
+        def step(w: torch.Tensor, phase: str) -> None:
+            bo.observe(w.unsqueeze(0), torch.tensor([execute(w, w, phase).reward]))
+
+        for i in torch.randperm(len(data), generator=torch.Generator().manual_seed(seed))[:n_seed]:
+            step(data.weights[i], "seed")
+        for _ in range(n_iterations):
+            step(bo.suggest()[0], "search")
+        execute.close()
+    return history

@@ -1,0 +1,75 @@
+"""The ``torchlatent`` command: run, resume, sweep and plot experiments; regenerate demos."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="torchlatent", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run one experiment from a YAML config")
+    run.add_argument("config", help="YAML config file")
+    run.add_argument("overrides", nargs="*", help="dotted key=value overrides, e.g. seed=3 method.name=reps")
+    run.add_argument("--resume", action="store_true", help="continue the run in output.dir")
+    run.add_argument("--overwrite", action="store_true", help="replace a run already in output.dir")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep = sub.add_parser("sweep", help="run sweep.methods x sweep.seeds in parallel processes (resumable)")
+    sweep.add_argument("config")
+    sweep.add_argument("overrides", nargs="*")
+    plot = sub.add_parser("plot", help="redraw the figures of a finished run")
+    plot.add_argument("run_dir")
+    demos = sub.add_parser("demos", help="regenerate the shipped feeding demonstrations")
+    demos.add_argument("--out", default=None, help="output .npz (default: the shipped file)")
+    demos.add_argument("--n", type=int, default=50)
+    demos.add_argument("--seed", type=int, default=0)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return _dispatch(args)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"torchlatent: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("torchlatent: interrupted; every finished rollout is on disk (continue with --resume)", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args) -> int:
+    from .experiments.config import load_config
+
+    if args.command == "run":
+        from .experiments.runner import run_experiment
+
+        config = load_config(args.config, args.overrides)
+        summary = run_experiment(config, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet)
+        print(json.dumps(summary, indent=2))
+        print(f"results in {config['output']['dir']}")
+    elif args.command == "sweep":
+        from .experiments.sweep import run_sweep
+
+        config = load_config(args.config, args.overrides)
+        for line in run_sweep(config):
+            print(line)
+    elif args.command == "plot":
+        from .experiments.plots import replot
+
+        for path in replot(Path(args.run_dir)):
+            print(path)
+    elif args.command == "demos":
+        from .tasks.feeding import DEFAULT_DEMOS, make_default_demos
+
+        out = Path(args.out) if args.out else DEFAULT_DEMOS
+        demos = make_default_demos(out, n=args.n, seed=args.seed)
+        print(f"wrote {tuple(demos.shape)} demonstrations to {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""Experiment configuration: YAML files, dotted overrides, validation against a schema.
+
+Every key has a default and a type in ``DEFAULTS``; a YAML file and then ``key=value``
+overrides (values parsed as YAML: ``task.bowl=[0.55,0.1,0.02]``) are merged on top. An unknown
+key or a value of the wrong type raises :class:`ConfigError` naming the key.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import yaml
+
+METHODS = ("mi-gplvm", "gplvm", "reps", "cmaes", "bo-full")
+
+DEFAULTS: dict = {
+    "seed": 0,
+    "budget": 40,
+    "task": {
+        "name": "feeding",  # feeding | point-reach
+        "bowl": [0.55, 0.05, 0.02],
+        "n_demos": 50,
+        "demos": "default",  # default (shipped file) | generate | path to an .npz/.npy file
+        "demo_seed": 0,
+    },
+    "method": {
+        "name": "mi-gplvm",
+        "latent_dim": 4,
+        "n_basis": 11,
+        "kappa": 1.0,
+        "n_seed": 10,
+        "mi_floor": 0.05,
+        "mi_estimator": "binned",
+        "mi_correction": "permutation",
+        "reps_epsilon": 0.25,
+        "reps_batch": 10,
+        "cmaes_sigma": 1.0,
+        "cmaes_popsize": 0,  # 0: pycma's default
+    },
+    "output": {"dir": "runs/feeding", "plots": True},
+    "sweep": {"methods": ["mi-gplvm"], "seeds": [0], "workers": 2, "reps_epsilons": [0.25, 1.0]},
+}
+
+CHOICES = {
+    "task.name": ("feeding", "point-reach"),
+    "method.name": METHODS,
+    "method.mi_estimator": ("binned", "knn"),
+    "method.mi_correction": ("permutation", "miller-madow", "none"),
+}
+
+
+class ConfigError(ValueError):
+    """A config file, key or value is invalid; the message names it."""
+
+
+def load_config(path=None, overrides: list[str] | tuple[str, ...] = ()) -> dict:
+    """DEFAULTS, updated by the YAML file at ``path`` and then by ``key=value`` overrides."""
+    config = copy.deepcopy(DEFAULTS)
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"config file {path} does not exist")
+        try:
+            loaded = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as err:
+            raise ConfigError(f"config file {path} is not valid YAML: {err}") from None
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"config file {path} must hold a mapping of keys")
+        _merge(config, loaded, prefix="")
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"override {item!r} must look like key=value")
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            raise ConfigError(f"override {key}: cannot parse value {raw!r}") from None
+        set_key(config, key, value)
+    validate(config)
+    return config
+
+
+def set_key(config: dict, dotted: str, value) -> None:
+    """Set ``config[a][b] = value`` for ``dotted = "a.b"``, checking the key and the type."""
+    *sections, leaf = dotted.split(".")
+    node, default, prefix = config, DEFAULTS, ""
+    for part in sections:
+        if not isinstance(default.get(part), dict):
+            raise ConfigError(f"unknown config key {dotted!r}")
+        node, default, prefix = node[part], default[part], prefix + part + "."
+    _assign(node, default, prefix, leaf, value)
+
+
+def _merge(node: dict, values: dict, prefix: str) -> None:
+    for key, value in values.items():
+        _assign(node, _default_at(prefix), prefix, str(key), value)
+
+
+def _assign(node: dict, default: dict, prefix: str, key: str, value) -> None:
+    """node[key] = value, where ``default`` is the schema of ``node`` and ``prefix`` its path."""
+    if key not in default:
+        raise ConfigError(f"unknown config key {prefix + key!r}")
+    if isinstance(default[key], dict):
+        if not isinstance(value, dict):
+            raise ConfigError(f"config key {prefix + key!r} is a section; set its keys instead")
+        _merge(node[key], value, prefix + key + ".")
+    else:
+        node[key] = _coerce(prefix + key, value, default[key])
+
+
+def _default_at(prefix: str) -> dict:
+    node = DEFAULTS
+    for part in filter(None, prefix.split(".")):
+        node = node[part]
+    return node
+
+
+def _coerce(key: str, value, default):
+    """Check ``value`` against the type of ``default``; ints are accepted for floats."""
+    if isinstance(default, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(default, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        value = float(value) if ok else value
+    elif isinstance(default, str):
+        ok = isinstance(value, str)
+    elif isinstance(default, list):
+        ok = isinstance(value, list)
+    else:  # pragma: no cover - every default is one of the above
+        ok = True
+    if not ok:
+        raise ConfigError(f"config key {key!r} must be a {type(default).__name__}, got {value!r}")
+    return value
+
+
+def validate(config: dict) -> None:
+    """Check choices and ranges that types alone do not catch."""
+    for key, choices in CHOICES.items():
+        value = get_key(config, key)
+        if value not in choices:
+            raise ConfigError(f"config key {key!r} must be one of {list(choices)}, got {value!r}")
+    bowl = config["task"]["bowl"]
+    if len(bowl) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in bowl):
+        raise ConfigError(f"config key 'task.bowl' must be [x, y, z] in metres, got {bowl!r}")
+    positive = ("budget", "task.n_demos", "method.latent_dim", "method.n_basis", "method.n_seed", "method.reps_batch")
+    for key in positive:
+        if get_key(config, key) < 1:
+            raise ConfigError(f"config key {key!r} must be >= 1, got {get_key(config, key)}")
+    if config["method"]["kappa"] < 0:
+        raise ConfigError(f"config key 'method.kappa' must be >= 0, got {config['method']['kappa']}")
+    if config["method"]["reps_epsilon"] <= 0:
+        raise ConfigError("config key 'method.reps_epsilon' must be > 0")
+    for method in config["sweep"]["methods"]:
+        if method not in METHODS:
+            raise ConfigError(f"config key 'sweep.methods' has unknown method {method!r}; choose from {list(METHODS)}")
+
+
+def get_key(config: dict, dotted: str):
+    """``config[a][b]`` for ``dotted = "a.b"``."""
+    node = config
+    for part in dotted.split("."):
+        node = node[part]
+    return node
+
+
+def dump_config(config: dict, path) -> None:
+    """Write the resolved config as YAML."""
+    Path(path).write_text(yaml.safe_dump(config, sort_keys=False))

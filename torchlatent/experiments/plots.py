@@ -1,0 +1,119 @@
+"""Figures of a run: learning curve (paper Figs. 8-9), 3-D paths (Fig. 7), latent space."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+
+from ..history import History  # noqa: E402
+from .records import score  # noqa: E402
+
+PHASE_COLOURS = {"demo": "tab:green", "seed": "tab:orange", "search": "tab:blue"}
+
+
+def plot_learning_curve(history: History, path: Path, title: str = "") -> None:
+    """-log10(-R) of the demos, then of every rollout in order."""
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    n_demo = len(history.demo_rewards)
+    ax.scatter(range(n_demo), [score(r) for r in history.demo_rewards.tolist()], s=12,
+               c=PHASE_COLOURS["demo"], label="demonstrations")
+    for phase in ("seed", "search"):
+        rows = [r for r in history.records if r.phase == phase]
+        ax.scatter([n_demo + r.rollout for r in rows], [score(r.reward) for r in rows], s=12,
+                   c=PHASE_COLOURS[phase], label=f"{phase} rollouts")
+    ax.axhline(4.0, color="grey", lw=0.8, ls="--", label="1 cm")
+    ax.set_xlabel("sample")
+    ax.set_ylabel("-log10(-R)")
+    ax.set_title(title)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_paths_3d(demos: torch.Tensor, path: Path, best: torch.Tensor | None = None, target=None,
+                  title: str = "") -> None:
+    """Demonstrations (grey) and the best executed path (red) in 3-D, with the target."""
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    for demo in demos:
+        ax.plot(*demo.T.numpy(), color="grey", lw=0.6, alpha=0.6)
+        ax.scatter(*demo[0].numpy(), color="tab:green", s=4)
+    if best is not None:
+        ax.plot(*best.T.numpy(), color="tab:red", lw=2.0, label="best rollout")
+    if target is not None:
+        ax.scatter(*torch.as_tensor(target).numpy(), color="k", s=40, marker="*", label="bowl centre")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(title)
+    if best is not None or target is not None:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_latent(history: History, path: Path) -> None:
+    """2-D projections of the latent box: demos coloured by reward score, rollouts on top."""
+    X = history.demo_latent
+    q = X.shape[1]
+    pairs = [(i, j) for i in range(q) for j in range(i + 1, q)][:3] or [(0, 0)]
+    fig, axes = plt.subplots(1, len(pairs), figsize=(4 * len(pairs), 3.6), squeeze=False)
+    demo_scores = [score(r) for r in history.demo_rewards.tolist()]
+    for ax, (i, j) in zip(axes[0], pairs):
+        sc = ax.scatter(X[:, i], X[:, j], c=demo_scores, cmap="viridis", s=18, label="demos")
+        for phase, marker in (("seed", "s"), ("search", "x")):
+            pts = torch.stack([r.latent for r in history.records if r.phase == phase] or [torch.full((q,), float("nan"))])
+            ax.scatter(pts[:, i], pts[:, j], marker=marker, c=PHASE_COLOURS[phase], s=22, label=phase)
+        best = history.best().latent
+        ax.scatter(best[i], best[j], marker="*", c="tab:red", s=120, label="best")
+        ax.set_xlabel(f"x{i}")
+        ax.set_ylabel(f"x{j}")
+    fig.colorbar(sc, ax=axes[0].tolist(), label="-log10(-R) of demos")
+    axes[0][0].legend(fontsize=7, loc="best")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_run(out: Path, history: History, task, demos: torch.Tensor) -> list[Path]:
+    """Write the run's figures to ``out/plots``; returns their paths."""
+    plots = Path(out) / "plots"
+    plots.mkdir(exist_ok=True)
+    paths = [plots / "learning_curve.png", plots / "paths_3d.png"]
+    plot_learning_curve(history, paths[0])
+    target = getattr(task, "bowl", getattr(task, "target", None))
+    plot_paths_3d(demos, paths[1], best=history.best().executed, target=target)
+    if history.demo_latent is not None:
+        paths.append(plots / "latent.png")
+        plot_latent(history, paths[-1])
+    return paths
+
+
+def replot(run_dir: Path) -> list[Path]:
+    """Redraw the figures of a finished run from its history.json and config.yaml."""
+    import yaml
+
+    from .config import load_config
+    from .runner import load_demos, make_task
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "history.json").is_file():
+        raise ValueError(f"run_dir {run_dir} holds no finished run (history.json is missing)")
+    config = load_config(None, [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip()}"
+                                for k, v in _flatten(yaml.safe_load((run_dir / "config.yaml").read_text()))])
+    task = make_task(config)
+    return plot_run(run_dir, History.load(run_dir / "history.json"), task, load_demos(config, task))
+
+
+def _flatten(config: dict, prefix: str = ""):
+    for key, value in config.items():
+        if isinstance(value, dict):
+            yield from _flatten(value, prefix + key + ".")
+        else:
+            yield prefix + key, value
