@@ -192,6 +192,40 @@ class MIGPLVM(gpytorch.Module):
             W_hat = torch.where(self.factors > 0, mean / safe, torch.zeros_like(mean)) + self.data_mean
         return W_hat[0] if single else W_hat
 
+    def project(self, W, max_iter: int = 200) -> torch.Tensor:
+        """Latent points of new data: argmin_x ||f(x) - y_MI||^2 + ||x||^2 / 2 per row.
+
+        f is the GP predictive mean in the weighted space, so the fit favours the dimensions the
+        weighting favours. Each row starts at the training latent point with the nearest data.
+
+        Args:
+            W: (M, D) weights in the units of the training data.
+
+        Returns:
+            (M, Q) latent points.
+        """
+        self._require_fit()
+        W = as_tensor(W, "W", ndim=2)
+        if W.shape[1] != self.train_targets.shape[1]:
+            raise ValueError(f"W must have {self.train_targets.shape[1]} columns, got {W.shape[1]}")
+        targets = (W - self.data_mean) * self.factors / self.data_scale
+        nearest = torch.cdist(targets, self.train_targets).argmin(1)
+        X = torch.nn.Parameter(self.latent[nearest].clone())
+        optimiser = torch.optim.LBFGS([X], max_iter=max_iter, line_search_fn="strong_wolfe")
+        noise = self.likelihood.noise.detach()
+
+        def closure():
+            optimiser.zero_grad()
+            with torch.no_grad():
+                alpha = self._alpha
+            mean = self.covar_module(X, self.latent_param.detach()).to_dense() @ alpha
+            loss = ((mean - targets) ** 2).sum() / (2 * noise) + 0.5 * (X**2).sum()
+            loss.backward()
+            return loss
+
+        optimiser.step(closure)
+        return X.detach()
+
     def reprojection(self) -> torch.Tensor:
         """decode(latent): the demonstrations' weights after encoding and decoding, (N, D)."""
         return self.decode(self.latent)

@@ -40,6 +40,7 @@ DEFAULTS: dict = {
     },
     "output": {"dir": "runs/feeding", "plots": True},
     "sweep": {"methods": ["mi-gplvm"], "seeds": [0], "workers": 2, "reps_epsilons": [0.25, 1.0]},
+    "reprojection": {"n_splits": 10, "train_fraction": 0.7},
 }
 
 CHOICES = {
@@ -151,6 +152,8 @@ def validate(config: dict) -> None:
             raise ConfigError(f"config key {key!r} must be >= 1, got {get_key(config, key)}")
     if config["method"]["kappa"] < 0:
         raise ConfigError(f"config key 'method.kappa' must be >= 0, got {config['method']['kappa']}")
+    if not 0 < config["reprojection"]["train_fraction"] < 1:
+        raise ConfigError("config key 'reprojection.train_fraction' must lie in (0, 1)")
     if config["method"]["reps_epsilon"] <= 0:
         raise ConfigError("config key 'method.reps_epsilon' must be > 0")
     for method in config["sweep"]["methods"]:

@@ -97,23 +97,12 @@ def plot_run(out: Path, history: History, task, demos: torch.Tensor) -> list[Pat
 
 def replot(run_dir: Path) -> list[Path]:
     """Redraw the figures of a finished run from its history.json and config.yaml."""
-    import yaml
-
     from .config import load_config
     from .runner import load_demos, make_task
 
     run_dir = Path(run_dir)
     if not (run_dir / "history.json").is_file():
         raise ValueError(f"run_dir {run_dir} holds no finished run (history.json is missing)")
-    config = load_config(None, [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip()}"
-                                for k, v in _flatten(yaml.safe_load((run_dir / "config.yaml").read_text()))])
+    config = load_config(run_dir / "config.yaml")
     task = make_task(config)
     return plot_run(run_dir, History.load(run_dir / "history.json"), task, load_demos(config, task))
-
-
-def _flatten(config: dict, prefix: str = ""):
-    for key, value in config.items():
-        if isinstance(value, dict):
-            yield from _flatten(value, prefix + key + ".")
-        else:
-            yield prefix + key, value

@@ -1,0 +1,14 @@
+# Reprojection study (paper Figs. 3-6): GPLVM vs MI-GPLVM, 70/30 train/validation splits.
+seed: 0
+task:
+  name: feeding
+  n_demos: 50
+  demos: default
+method:
+  latent_dim: 4
+  n_basis: 11
+reprojection:
+  n_splits: 10
+  train_fraction: 0.7
+output:
+  dir: runs/reprojection
