@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from torchlatent import History, Rollout, Task, run_latent_bo
-from torchlatent.replay import ReplayMismatchError, ReplayTask
+from torchlatent.wrappers import ReplayMismatchError, ReplayTask
 from torchlatent.tasks import PointReachTask
 
 

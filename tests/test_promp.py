@@ -59,8 +59,8 @@ def test_log_prob_matches_closed_form_single_step_gaussian():
     for t in range(10):
         mean = phi[t] @ promp.mu_w
         var = promp.Sigma_z[0, 0] + phi[t] @ promp.Sigma_w @ phi[t] + 1e-12
-        total += -0.5 * (math.log(2 * math.pi * var) + (z[t, 0] - mean) ** 2 / var)
-    assert torch.isclose(promp.log_prob(z), torch.tensor(total, dtype=torch.float64))
+        total += -0.5 * (math.log(2 * math.pi * var.item()) + ((z[t, 0] - mean) ** 2 / var).item())
+    assert promp.log_prob(z).item() == pytest.approx(total, rel=1e-12)
 
 
 def test_sample_statistics():

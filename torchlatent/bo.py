@@ -118,6 +118,22 @@ class LatentBO:
             )
         return candidates.detach().clamp(self.bounds[0], self.bounds[1])
 
+    def state(self) -> dict:
+        """Settings and observations; :meth:`from_state` rebuilds an identical optimiser."""
+        return {"bounds": self.bounds, "kappa": self.kappa, "num_restarts": self.num_restarts,
+                "raw_samples": self.raw_samples, "seed": self.seed, "acquisition": self.acquisition,
+                "train_X": self.train_X, "train_R": self.train_R}
+
+    @classmethod
+    def from_state(cls, state: dict) -> "LatentBO":
+        """The optimiser saved by :meth:`state` (the surrogate is refitted on first use)."""
+        bo = cls(state["bounds"], kappa=state["kappa"], num_restarts=state["num_restarts"],
+                 raw_samples=state["raw_samples"], seed=state["seed"], acquisition=state["acquisition"])
+        bo.bounds = state["bounds"]
+        if state["train_X"].shape[0]:
+            bo.observe(state["train_X"], state["train_R"])
+        return bo
+
     def predict(self, X) -> tuple[torch.Tensor, torch.Tensor]:
         """Surrogate posterior mean and standard deviation of rewards at X (M, Q): two (M,)."""
         X = as_tensor(X, "X", ndim=2)

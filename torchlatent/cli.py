@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -20,6 +21,9 @@ def _parser() -> argparse.ArgumentParser:
     sweep = sub.add_parser("sweep", help="run sweep.methods x sweep.seeds in parallel processes (resumable)")
     sweep.add_argument("config")
     sweep.add_argument("overrides", nargs="*")
+    suggest = sub.add_parser("suggest", help="print the trajectory a run would execute next, executing nothing")
+    suggest.add_argument("run_dir")
+    suggest.add_argument("--out", default=None, help="also write it to this CSV file")
     plot = sub.add_parser("plot", help="redraw the figures of a finished run")
     plot.add_argument("run_dir")
     demos = sub.add_parser("demos", help="regenerate the shipped feeding demonstrations")
@@ -31,6 +35,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if os.getcwd() not in sys.path:  # user tasks named "module:Class" live next to the config
+        sys.path.insert(0, os.getcwd())
     try:
         return _dispatch(args)
     except (ValueError, FileNotFoundError) as err:
@@ -57,6 +63,21 @@ def _dispatch(args) -> int:
         config = load_config(args.config, args.overrides)
         for line in run_sweep(config):
             print(line)
+    elif args.command == "suggest":
+        from .experiments.runner import suggest_next
+        from .tasks.interactive import write_trajectory
+
+        trajectory = suggest_next(Path(args.run_dir))
+        if trajectory is None:
+            print("the run has used its whole budget: nothing to execute next")
+            return 0
+        names = [f"q{j}" for j in range(trajectory.shape[1])]
+        out = Path(args.out) if args.out else None
+        if out is not None:
+            write_trajectory(out, trajectory, names)
+        print("phase," + ",".join(names))
+        for k, row in enumerate(trajectory.tolist()):
+            print(f"{k / (trajectory.shape[0] - 1):.6f}," + ",".join(f"{v:.6f}" for v in row))
     elif args.command == "plot":
         from .experiments.plots import replot
 

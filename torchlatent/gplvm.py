@@ -150,12 +150,39 @@ class MIGPLVM(gpytorch.Module):
             return loss
 
         optimiser.step(closure)
+        self._cache_posterior()
+
+    def _cache_posterior(self) -> None:
+        """Cholesky factor and (K + sigma^2 I)^-1 Y of the fitted model, for Eq. 6."""
         self.eval()
         with torch.no_grad():
             X = self.latent_param
             K = self.covar_module(X).to_dense() + self.likelihood.noise * torch.eye(X.shape[0], dtype=DTYPE)
             self._chol = torch.linalg.cholesky(K)
             self._alpha = torch.cholesky_solve(self.train_targets, self._chol)
+
+    FITTED_TENSORS = ("mi", "factors", "data_mean", "data_scale", "train_targets")
+
+    def fitted_state(self) -> dict:
+        """Everything needed to rebuild the fitted model with :meth:`from_fitted_state`."""
+        self._require_fit()
+        return {
+            "init": {"latent_dim": self.latent_dim, "weighting": self.weighting, "mi_floor": self.mi_floor,
+                     "mi_options": self.mi_options, "max_iter": self.max_iter},
+            "tensors": {k: getattr(self, k) for k in self.FITTED_TENSORS},
+            "parameters": self.state_dict(),
+        }
+
+    @classmethod
+    def from_fitted_state(cls, state: dict) -> "MIGPLVM":
+        """The fitted model saved by :meth:`fitted_state`."""
+        model = cls(**state["init"])
+        for key, value in state["tensors"].items():
+            setattr(model, key, value)
+        model.latent_param = torch.nn.Parameter(state["parameters"]["latent_param"].clone())
+        model.load_state_dict(state["parameters"])
+        model._cache_posterior()
+        return model
 
     # ------------------------------------------------------------------ results
     @property

@@ -51,12 +51,17 @@ class History:
         mi: (D,) mutual information of each weight with the reward (latent methods only).
         demo_latent: (N, Q) latent points of the demonstrations (latent methods only).
         records: the rollouts.
+        model: the fitted :class:`torchlatent.LatentModel` of a latent run (not saved by ``save``;
+            use :func:`torchlatent.save_checkpoint`).
+        surrogate: the run's :class:`torchlatent.LatentBO`, likewise.
     """
 
     demo_rewards: torch.Tensor
     mi: torch.Tensor | None = None
     demo_latent: torch.Tensor | None = None
     records: list[RolloutRecord] = field(default_factory=list)
+    model: object | None = field(default=None, repr=False, compare=False)
+    surrogate: object | None = field(default=None, repr=False, compare=False)
 
     @property
     def rewards(self) -> torch.Tensor:

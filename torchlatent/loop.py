@@ -101,6 +101,8 @@ def run_latent_bo(
         gplvm.fit(data.weights, data.rewards)
         history = History(data.rewards, gplvm.mi, gplvm.latent)
         bo = LatentBO(gplvm, kappa=kappa, seed=seed, **(bo_options or {}))
+        history.model = LatentModel(data.promp, gplvm, data.weights, data.n_steps)
+        history.surrogate = bo
         execute = RolloutRecorder(task, data.promp, data.n_steps, history, n_seed + n_iterations, callback, progress)
 
         def step(latent: torch.Tensor, phase: str) -> None:

@@ -138,6 +138,18 @@ class ProMP:
         dist = torch.distributions.MultivariateNormal(mean, covariance_matrix=cov)
         return dist.log_prob(z).sum(-1)
 
+    def state(self) -> dict:
+        """Settings and ML estimates, for :meth:`from_state`."""
+        return {"n_basis": self.n_basis, "width": self.width, "ridge": self.ridge, "n_dof": self.n_dof,
+                "mu_w": self.mu_w, "Sigma_w": self.Sigma_w, "Sigma_z": self.Sigma_z}
+
+    @classmethod
+    def from_state(cls, state: dict) -> "ProMP":
+        """The ProMP saved by :meth:`state`."""
+        promp = cls(n_basis=state["n_basis"], width=state["width"], ridge=state["ridge"])
+        promp.n_dof, promp.mu_w, promp.Sigma_w, promp.Sigma_z = (state[k] for k in ("n_dof", "mu_w", "Sigma_w", "Sigma_z"))
+        return promp
+
     def _require_fit(self) -> None:
         if self.mu_w is None:
             raise RuntimeError("ProMP is not fitted: call fit(trajectories) first")

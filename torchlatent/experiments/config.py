@@ -18,11 +18,15 @@ DEFAULTS: dict = {
     "seed": 0,
     "budget": 40,
     "task": {
-        "name": "feeding",  # feeding | point-reach
+        "name": "feeding",  # feeding | point-reach | custom
         "bowl": [0.55, 0.05, 0.02],
+        "space": "cartesian",  # feeding: cartesian (r = 3 ee positions) | joint (r = 7 joint angles)
         "n_demos": 50,
-        "demos": "default",  # default (shipped file) | generate | path to an .npz/.npy file
+        "demos": "default",  # default (shipped file) | generate | a .npy/.npz/.csv file or a CSV directory
         "demo_seed": 0,
+        "target": "",  # custom: "module:Class" of the task
+        "options": {},  # custom: keyword arguments of that class (free-form)
+        "on_failure": "penalise",  # a rollout that raises: penalise (record and go on) | stop
     },
     "method": {
         "name": "mi-gplvm",
@@ -43,8 +47,12 @@ DEFAULTS: dict = {
     "reprojection": {"n_splits": 10, "train_fraction": 0.7},
 }
 
+FREE_FORM = ("task.options",)
+
 CHOICES = {
-    "task.name": ("feeding", "point-reach"),
+    "task.name": ("feeding", "point-reach", "custom"),
+    "task.space": ("cartesian", "joint"),
+    "task.on_failure": ("penalise", "stop"),
     "method.name": METHODS,
     "method.mi_estimator": ("binned", "knn"),
     "method.mi_correction": ("permutation", "miller-madow", "none"),
@@ -86,6 +94,9 @@ def set_key(config: dict, dotted: str, value) -> None:
     """Set ``config[a][b] = value`` for ``dotted = "a.b"``, checking the key and the type."""
     *sections, leaf = dotted.split(".")
     node, default, prefix = config, DEFAULTS, ""
+    if ".".join(sections) in FREE_FORM:
+        get_key(config, ".".join(sections))[leaf] = value
+        return
     for part in sections:
         if not isinstance(default.get(part), dict):
             raise ConfigError(f"unknown config key {dotted!r}")
@@ -105,7 +116,10 @@ def _assign(node: dict, default: dict, prefix: str, key: str, value) -> None:
     if isinstance(default[key], dict):
         if not isinstance(value, dict):
             raise ConfigError(f"config key {prefix + key!r} is a section; set its keys instead")
-        _merge(node[key], value, prefix + key + ".")
+        if prefix + key in FREE_FORM:
+            node[key] = {**node[key], **value}
+        else:
+            _merge(node[key], value, prefix + key + ".")
     else:
         node[key] = _coerce(prefix + key, value, default[key])
 
@@ -143,6 +157,11 @@ def validate(config: dict) -> None:
         value = get_key(config, key)
         if value not in choices:
             raise ConfigError(f"config key {key!r} must be one of {list(choices)}, got {value!r}")
+    if config["task"]["name"] == "custom":
+        if ":" not in config["task"]["target"]:
+            raise ConfigError("config key 'task.target' must name the custom task as 'module:Class'")
+        if config["task"]["demos"] in ("default", "generate"):
+            raise ConfigError("config key 'task.demos' must be a file or directory of demonstrations for a custom task")
     bowl = config["task"]["bowl"]
     if len(bowl) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in bowl):
         raise ConfigError(f"config key 'task.bowl' must be [x, y, z] in metres, got {bowl!r}")

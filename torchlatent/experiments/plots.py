@@ -85,10 +85,15 @@ def plot_run(out: Path, history: History, task, demos: torch.Tensor) -> list[Pat
     """Write the run's figures to ``out/plots``; returns their paths."""
     plots = Path(out) / "plots"
     plots.mkdir(exist_ok=True)
-    paths = [plots / "learning_curve.png", plots / "paths_3d.png"]
+    paths = [plots / "learning_curve.png"]
     plot_learning_curve(history, paths[0])
-    target = getattr(task, "bowl", getattr(task, "target", None))
-    plot_paths_3d(demos, paths[1], best=history.best().executed, target=target)
+    to_ee = getattr(task, "ee_path", None)  # joint-space tasks map trajectories to ee paths
+    if to_ee is not None or demos.shape[-1] == 3:
+        to_ee = to_ee or (lambda path: path)
+        paths.append(plots / "paths_3d.png")
+        target = getattr(task, "bowl", getattr(task, "target", None))
+        plot_paths_3d(torch.stack([to_ee(d) for d in demos]), paths[-1], best=to_ee(history.best().executed),
+                      target=target)
     if history.demo_latent is not None:
         paths.append(plots / "latent.png")
         plot_latent(history, paths[-1])

@@ -17,7 +17,7 @@ import torch
 from ..history import RolloutRecord
 from ..task import Rollout
 
-CSV_COLUMNS = ("method", "seed", "rollout", "phase", "reward", "distance_m", "score", "wall_time_s")
+CSV_COLUMNS = ("method", "seed", "rollout", "phase", "reward", "distance_m", "score", "wall_time_s", "error")
 
 
 def score(reward: float) -> float:
@@ -66,10 +66,10 @@ class RunRecords:
             writer = csv.writer(f)
             writer.writerow(CSV_COLUMNS)
             for reward, distance in zip(demo_rewards.tolist(), demo_distances):
-                writer.writerow(self._row("", "demo", reward, distance, ""))
+                writer.writerow(self._row("", "demo", reward, distance, "", {}))
             for e in entries:
                 writer.writerow(self._row(e["rollout"], e["phase"], e["reward"], e["info"].get("distance_m", ""),
-                                          e["wall_time"]))
+                                          e["wall_time"], e["info"]))
         if not entries:
             self.jsonl.write_text("")
 
@@ -87,14 +87,14 @@ class RunRecords:
             os.fsync(f.fileno())
         with self.csv.open("a", newline="") as f:
             csv.writer(f).writerow(self._row(record.rollout, record.phase, record.reward,
-                                             record.info.get("distance_m", ""), record.wall_time))
+                                             record.info.get("distance_m", ""), record.wall_time, record.info))
             f.flush()
             os.fsync(f.fileno())
 
-    def _row(self, rollout, phase: str, reward: float, distance, wall_time) -> list:
+    def _row(self, rollout, phase: str, reward: float, distance, wall_time, info: dict) -> list:
         return [self.method, self.seed, rollout, phase, repr(float(reward)),
-                "" if distance == "" else repr(float(distance)), f"{score(reward):.6f}",
-                "" if wall_time == "" else f"{wall_time:.3f}"]
+                "" if distance in ("", None) else repr(float(distance)), f"{score(reward):.6f}",
+                "" if wall_time == "" else f"{wall_time:.3f}", info.get("error", "")]
 
 
 def _jsonable(info: dict) -> dict:
@@ -108,7 +108,7 @@ def read_history_csv(path) -> list[dict]:
         for row in csv.DictReader(f):
             parsed = {}
             for key, value in row.items():
-                if key in ("method", "phase"):
+                if key in ("method", "phase", "error"):
                     parsed[key] = value
                 elif value == "":
                     parsed[key] = None

@@ -7,27 +7,37 @@ import shutil
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 import yaml
 
 from ..baselines import run_bo_full, run_cmaes, run_reps
+from ..checkpoint import save_checkpoint
 from ..history import History
+from ..io import load_demonstrations
 from ..loop import run_latent_bo
-from ..replay import ReplayTask
+from ..objects import import_object
 from ..tasks import FeedingTask, PointReachTask
-from .config import ConfigError, dump_config
+from ..wrappers import FailureGuard, NextRollout, ProbeTask, ReplayTask
+from .config import ConfigError, dump_config, load_config
 from .records import RunRecords
 
-RUN_FILES = ("config.yaml", "history.csv", "rollouts.jsonl", "summary.json", "history.json")
+RUN_FILES = ("config.yaml", "history.csv", "rollouts.jsonl", "summary.json", "history.json", "model.pt")
+LATENT_METHODS = ("mi-gplvm", "gplvm")
 
 
 def make_task(config: dict):
-    """The task named by ``task.name``, with the bowl (target) of ``task.bowl``."""
+    """The task of ``task.name``: feeding and point-reach use ``task.bowl`` as their target; a
+    custom task is ``task.target`` ("module:Class") built with ``task.options``."""
     task_cfg = config["task"]
     if task_cfg["name"] == "feeding":
-        return FeedingTask(bowl=task_cfg["bowl"], seed=task_cfg["demo_seed"])
-    return PointReachTask(target=task_cfg["bowl"], seed=task_cfg["demo_seed"])
+        return FeedingTask(bowl=task_cfg["bowl"], seed=task_cfg["demo_seed"], space=task_cfg["space"])
+    if task_cfg["name"] == "point-reach":
+        return PointReachTask(target=task_cfg["bowl"], seed=task_cfg["demo_seed"])
+    cls = import_object(task_cfg["target"], "config key 'task.target'")
+    try:
+        return cls(**task_cfg["options"])
+    except TypeError as err:
+        raise ConfigError(f"config key 'task.options' does not fit {task_cfg['target']}: {err}") from None
 
 
 def load_demos(config: dict, task) -> torch.Tensor:
@@ -38,11 +48,10 @@ def load_demos(config: dict, task) -> torch.Tensor:
     if source == "default":
         demos = task.load_demonstrations()
     else:
-        path = Path(source)
-        if not path.is_file():
-            raise ConfigError(f"config key 'task.demos': file {path} does not exist")
-        loaded = np.load(path)
-        demos = torch.from_numpy(np.asarray(loaded["demos"] if isinstance(loaded, np.lib.npyio.NpzFile) else loaded))
+        try:
+            demos = load_demonstrations(source)
+        except ValueError as err:
+            raise ConfigError(f"config key 'task.demos': {err}") from None
     if demos.shape[0] < n:
         raise ConfigError(f"config key 'task.n_demos' = {n} but {source} holds only {demos.shape[0]} demos")
     return demos[:n].to(torch.float64)
@@ -67,11 +76,11 @@ def prepare_directory(config: dict, resume: bool, overwrite: bool) -> Path:
     return out
 
 
-def run_method(config: dict, task, demos, callback, progress: bool) -> History:
+def run_method(config: dict, task, demos, callback=None, progress: bool = False) -> History:
     """Dispatch ``method.name``. Every method gets n_seed + budget executions in all."""
     m, seed, budget = config["method"], config["seed"], config["budget"]
     common = {"seed": seed, "n_basis": m["n_basis"], "callback": callback, "progress": progress}
-    if m["name"] in ("mi-gplvm", "gplvm"):
+    if m["name"] in LATENT_METHODS:
         correction = None if m["mi_correction"] == "none" else m["mi_correction"]
         gplvm_options = {"mi_floor": m["mi_floor"],
                          "mi_options": {"estimator": m["mi_estimator"], "correction": correction}}
@@ -86,25 +95,29 @@ def run_method(config: dict, task, demos, callback, progress: bool) -> History:
 
 
 def summarise(config: dict, history: History, wall_time: float) -> dict:
-    """Best distance, executions needed to reach 1 cm and 3 mm, wall time."""
-    distances = [r.info.get("distance_m", float("nan")) for r in history.records]
-    n_seed_rows = sum(r.phase == "seed" for r in history.records)
+    """Best reward and distance, executions needed to reach 1 cm and 3 mm, failures, wall time.
+
+    Distance entries are None for tasks that report no ``distance_m``.
+    """
+    distances = [r.info.get("distance_m") for r in history.records]
+    has_distance = all(d is not None for d in distances)
 
     def first_below(threshold: float):
-        return next((i + 1 for i, d in enumerate(distances) if d < threshold), None)
+        return next((i + 1 for i, d in enumerate(distances) if d < threshold), None) if has_distance else None
 
     after_30 = distances[: config["method"]["n_seed"] + 30]
     return {
         "method": config["method"]["name"],
         "seed": config["seed"],
         "n_rollouts": len(history.records),
-        "n_seed_rollouts": n_seed_rows,
+        "n_seed_rollouts": sum(r.phase == "seed" for r in history.records),
+        "n_failed_rollouts": sum(bool(r.info.get("failed")) for r in history.records),
         "best_reward": max(r.reward for r in history.records),
-        "best_distance_m": min(distances),
-        "best_demo_distance_m": float((-history.demo_rewards.max()).sqrt()),
+        "best_demo_reward": history.demo_rewards.max().item(),
+        "best_distance_m": min(distances) if has_distance else None,
         "rollouts_to_1cm": first_below(0.01),
         "rollouts_to_3mm": first_below(0.003),
-        "best_distance_after_30_search_m": min(after_30),
+        "best_distance_after_30_search_m": min(after_30) if has_distance else None,
         "wall_time_s": wall_time,
     }
 
@@ -122,16 +135,19 @@ def run_experiment(config: dict, resume: bool = False, overwrite: bool = False, 
     entries = records.read()
     task = make_task(config)
     demos = load_demos(config, task)
-    demo_rewards = torch.tensor([task.reward(d) for d in demos], dtype=torch.float64)
-    records.start(demo_rewards, [task.distance(d) for d in demos], entries)
-    replay = ReplayTask(task, records.as_replay(entries))
+    demo_rewards = torch.tensor([float(task.reward(d)) for d in demos], dtype=torch.float64)
+    distance = getattr(task, "distance", lambda d: "")
+    records.start(demo_rewards, [distance(d) for d in demos], entries)
+    guarded = FailureGuard(ReplayTask(task, records.as_replay(entries)), config["task"]["on_failure"])
 
     def write(record, history) -> None:
         if record.rollout >= len(entries):
             records.append(record)
 
-    history = run_method(config, replay, demos, write, progress)
+    history = run_method(config, guarded, demos, write, progress)
     history.save(out / "history.json")
+    if history.model is not None:
+        save_checkpoint(out / "model.pt", history.model, history.surrogate)
     summary = summarise(config, history, time.perf_counter() - start)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if config["output"]["plots"]:
@@ -139,3 +155,24 @@ def run_experiment(config: dict, resume: bool = False, overwrite: bool = False, 
 
         plot_run(out, history, task, demos)
     return summary
+
+
+def suggest_next(run_dir) -> torch.Tensor | None:
+    """The trajectory the run in ``run_dir`` would execute next, without executing anything.
+
+    The run's method is replayed against its recorded rollouts; the first trajectory it then asks
+    for is returned (None when the run has used its whole budget).
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").is_file():
+        raise ValueError(f"run_dir {run_dir} holds no run (config.yaml is missing)")
+    config = load_config(run_dir / "config.yaml")
+    task = make_task(config)
+    demos = load_demos(config, task)
+    entries = RunRecords(run_dir, config["method"]["name"], config["seed"]).read()
+    probe = FailureGuard(ReplayTask(ProbeTask(task), RunRecords.as_replay(entries)), config["task"]["on_failure"])
+    try:
+        run_method(config, probe, demos)
+    except NextRollout as request:
+        return request.trajectory
+    return None

@@ -4,6 +4,10 @@ A spoon-holding WAM moves from a start area over the table to the mannequin's mo
 of a path is R = -||p_low - c_bowl||^2 (metres), p_low the lowest point of the ee path and c_bowl
 the bowl centre. ``rollout`` solves IK of the commanded Cartesian path, tracks it in MuJoCo and
 scores the path the ee actually followed (FK of the measured joint angles).
+
+With ``space="joint"`` trajectories are (T, 7) joint-angle paths instead: demonstrations are the
+measured joint angles, rollouts execute the joint path as given (clamped to the joint limits)
+and return the measured joint angles, and rewards use the ee path of FK.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .._checks import DTYPE, as_tensor, check_positive_int
+from .._checks import DTYPE, as_tensor, check_choice, check_positive_int
 from ..sim.execute import JointExecutor
 from ..sim.ik import UnreachableError, solve_ik
 from ..sim.kinematics import WamKinematics
@@ -41,6 +45,7 @@ class FeedingTask:
         seed: seed of the demonstrator.
         duration: seconds each trajectory takes.
         ik_tolerance: IK accuracy per point, metres.
+        space: ``"cartesian"`` (r = 3 ee positions) or ``"joint"`` (r = 7 joint angles).
 
     Example:
         >>> task = FeedingTask(bowl=(0.55, 0.05, 0.02))
@@ -48,9 +53,10 @@ class FeedingTask:
         >>> task.rollout(demos[0]).info["distance_m"]
     """
 
-    n_dof = 3
-
-    def __init__(self, bowl=DEFAULT_BOWL, seed: int = 0, duration: float = 3.0, ik_tolerance: float = 1e-4):
+    def __init__(self, bowl=DEFAULT_BOWL, seed: int = 0, duration: float = 3.0, ik_tolerance: float = 1e-4,
+                 space: str = "cartesian"):
+        self.space = check_choice(space, "space", ("cartesian", "joint"))
+        self.n_dof = 3 if space == "cartesian" else 7
         self.model = load_model()
         self.kinematics = WamKinematics()
         self.limits = torch.tensor(joint_limits(self.model), dtype=DTYPE)
@@ -77,50 +83,65 @@ class FeedingTask:
 
     def _check(self, trajectory, name: str = "trajectory") -> torch.Tensor:
         path = as_tensor(trajectory, name, ndim=2)
-        if path.shape[1] != 3 or path.shape[0] < 2:
-            raise ValueError(f"{name} must have shape (T >= 2, 3), got {tuple(path.shape)}")
+        if path.shape[1] != self.n_dof or path.shape[0] < 2:
+            raise ValueError(f"{name} must have shape (T >= 2, {self.n_dof}), got {tuple(path.shape)}")
         return path
 
+    def ee_path(self, trajectory) -> torch.Tensor:
+        """The (T, 3) ee path of a trajectory (FK of a joint path, the path itself otherwise)."""
+        path = self._check(trajectory)
+        return self.kinematics.position(path) if self.space == "joint" else path
+
     def reward(self, trajectory) -> float:
-        """Eq. 18 reward of a recorded (T, 3) ee path."""
-        return lowest_point_reward(self._check(trajectory), self.bowl)[0]
+        """Eq. 18 reward of a recorded trajectory."""
+        return lowest_point_reward(self.ee_path(trajectory), self.bowl)[0]
 
     def distance(self, trajectory) -> float:
-        """Distance of a path's lowest point to the bowl centre, metres."""
-        return lowest_point_reward(self._check(trajectory), self.bowl)[1]
+        """Distance of a trajectory's lowest ee point to the bowl centre, metres."""
+        return lowest_point_reward(self.ee_path(trajectory), self.bowl)[1]
 
     def joint_path(self, trajectory) -> torch.Tensor:
-        """IK of a (T, 3) ee path: (T, 7) joint angles (closest posture where out of reach)."""
-        return solve_ik(self.kinematics, self._check(trajectory), self.limits, self.q_rest,
-                        tolerance=self.ik_tolerance).q
+        """(T, 7) joint angles of a trajectory: IK of an ee path (the closest posture where out of
+        reach), or a joint path clamped to the limits."""
+        path = self._check(trajectory)
+        if self.space == "joint":
+            return torch.clamp(path, self.limits[0], self.limits[1])
+        return solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance).q
 
     def rollout(self, trajectory) -> Rollout:
-        """Execute a commanded (T, 3) ee path in MuJoCo and score the executed path.
+        """Execute a commanded trajectory in MuJoCo and score the executed ee path.
 
-        Points out of reach are commanded at the closest posture IK finds (``info["ik_error_m"]``
-        is the largest miss). A diverging simulation returns ``PENALTY_REWARD`` with a warning.
+        Cartesian points out of reach are commanded at the closest posture IK finds
+        (``info["ik_error_m"]`` is the largest miss). A diverging simulation returns
+        ``PENALTY_REWARD`` with a warning.
         """
         path = self._check(trajectory)
-        ik = solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance)
-        execution = self.executor.run(ik.q.numpy(), self.duration)
-        info = {"ik_error_m": ik.error.max().item(), "diverged": execution.diverged}
+        info = {}
+        if self.space == "cartesian":
+            ik = solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance)
+            q_ref, info["ik_error_m"] = ik.q, ik.error.max().item()
+        else:
+            q_ref = self.joint_path(path)
+        execution = self.executor.run(q_ref.numpy(), self.duration)
+        info["diverged"] = execution.diverged
         if execution.diverged:
             warnings.warn("simulation diverged; the rollout gets the penalty reward", RuntimeWarning, stacklevel=2)
-            executed = path.clone()
-            return Rollout(executed, PENALTY_REWARD, {**info, "distance_m": float(np.sqrt(-PENALTY_REWARD))})
-        executed = self.kinematics.position(torch.from_numpy(execution.q))
-        reward, distance = lowest_point_reward(executed, self.bowl)
+            return Rollout(path.clone(), PENALTY_REWARD, {**info, "distance_m": float(np.sqrt(-PENALTY_REWARD))})
+        measured = torch.from_numpy(execution.q)
+        executed_ee = self.kinematics.position(measured)
+        reward, distance = lowest_point_reward(executed_ee, self.bowl)
         info["distance_m"] = distance
-        info["tracking_error_m"] = (executed - path).norm(dim=-1).max().item()
-        return Rollout(executed, reward, info)
+        info["tracking_error_m"] = (executed_ee - self.kinematics.position(q_ref)).norm(dim=-1).max().item()
+        return Rollout(measured if self.space == "joint" else executed_ee, reward, info)
 
     def demonstrations(self, n: int = 50, n_steps: int = 150, seed: int | None = None) -> torch.Tensor:
-        """Kinesthetic-like demonstrations, executed on the simulated arm: (n, n_steps, 3).
+        """Kinesthetic-like demonstrations, executed on the simulated arm: (n, n_steps, r).
 
         Each demo is a minimum-jerk motion start -> food -> mouth: the start is drawn in the start
         area, the food lies on the table 3-15 cm from the bowl centre (in any direction, 0-4 cm
         high), reached at a random time in [0.4, 0.6] of the motion, and two random lateral
-        bumps vary the shape. The recorded demo is the path the robot executed.
+        bumps vary the shape. The recorded demo is what the robot executed (its ee path, or its
+        measured joint angles for ``space="joint"``).
         """
         n = check_positive_int(n, "n")
         n_steps = check_positive_int(n_steps, "n_steps", minimum=10)
@@ -144,23 +165,32 @@ class FeedingTask:
             ik = solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance)
             if not ik.reachable.all():
                 continue
-            rollout = self.rollout(path)
-            if rollout.info["diverged"]:
+            execution = self.executor.run(ik.q.numpy(), self.duration)
+            if execution.diverged:
                 continue
-            demos.append(rollout.executed)
+            measured = torch.from_numpy(execution.q)
+            demos.append(measured if self.space == "joint" else self.kinematics.position(measured))
         return torch.stack(demos)
 
     def load_demonstrations(self, path: Path = DEFAULT_DEMOS) -> torch.Tensor:
-        """The shipped default demonstrations (N, T, 3) (``make_default_demos`` writes them)."""
+        """The shipped default demonstrations (``make_default_demos`` writes them): (N, T, 3) ee
+        paths, or (N, T, 7) measured joint angles for ``space="joint"``."""
         path = Path(path)
         if not path.is_file():
             raise ValueError(f"path {path} does not exist; regenerate it with `torchlatent demos`")
-        return torch.from_numpy(np.load(path)["demos"]).to(DTYPE)
+        with np.load(path) as archive:
+            return torch.from_numpy(archive["joints" if self.space == "joint" else "demos"]).to(DTYPE)
 
 
 def make_default_demos(path: Path = DEFAULT_DEMOS, n: int = 50, seed: int = 0) -> torch.Tensor:
-    """Generate the default feeding demos (default bowl, ``seed``) and write them to ``path``."""
+    """Generate the default feeding demos (default bowl, ``seed``) and write them to ``path``.
+
+    The file holds ``demos`` (N, T, 3) ee paths and ``joints`` (N, T, 7), the same executions'
+    measured joint angles. Returns the ee paths.
+    """
+    joints = FeedingTask(seed=seed, space="joint").demonstrations(n)
     task = FeedingTask(seed=seed)
-    demos = task.demonstrations(n)
-    np.savez_compressed(path, demos=demos.numpy(), bowl=task.bowl.numpy(), seed=seed, duration=task.duration)
+    demos = task.kinematics.position(joints)
+    np.savez_compressed(path, demos=demos.numpy(), joints=joints.numpy(), bowl=task.bowl.numpy(), seed=seed,
+                        duration=task.duration)
     return demos

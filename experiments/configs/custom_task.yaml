@@ -1,0 +1,17 @@
+# A user task and user demonstrations: run from the repository root with
+#   torchlatent run experiments/configs/custom_task.yaml
+seed: 0
+budget: 20
+task:
+  name: custom
+  target: experiments.examples.reach_task:ReachTask
+  options: {target: [0.5, 0.0, 0.0]}
+  demos: experiments/data/reach_demos.csv   # demo, time, x, y, z columns
+  n_demos: 30
+  on_failure: penalise
+method:
+  name: mi-gplvm
+  latent_dim: 3
+  n_seed: 8
+output:
+  dir: runs/custom_task

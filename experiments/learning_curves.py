@@ -1,0 +1,20 @@
+"""Learning curves of every method on the feeding task (paper Figs. 8-9).
+
+    python experiments/learning_curves.py experiments/configs/learning_curves.yaml [key=value ...]
+
+Runs (or resumes) the sweep of the config, then writes learning_curves.png and results.md into
+output.dir.
+"""
+
+import sys
+from pathlib import Path
+
+from torchlatent.experiments.config import load_config
+from torchlatent.experiments.curves import report_sweep
+from torchlatent.experiments.sweep import run_sweep
+
+if __name__ == "__main__":
+    config = load_config(sys.argv[1], sys.argv[2:])
+    for line in run_sweep(config):
+        print(line, flush=True)
+    print(report_sweep(Path(config["output"]["dir"])))

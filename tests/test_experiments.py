@@ -1,0 +1,137 @@
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from torchlatent.cli import main
+from torchlatent.experiments.config import ConfigError, load_config
+from torchlatent.experiments.records import CSV_COLUMNS
+from torchlatent.experiments.runner import run_experiment
+
+FEEDING = "experiments/configs/feeding.yaml"
+
+
+def test_overrides_are_applied_and_typed():
+    config = load_config(FEEDING, ["seed=3", "task.bowl=[0.55,0.10,0.02]", "method.name=reps", "method.kappa=2"])
+    assert config["seed"] == 3 and config["task"]["bowl"] == [0.55, 0.10, 0.02]
+    assert config["method"]["name"] == "reps" and config["method"]["kappa"] == 2.0
+    assert load_config(FEEDING)["method"]["latent_dim"] == 4
+
+
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        (["sed=3"], "unknown config key 'sed'"),
+        (["task.bowls=[1,2,3]"], "unknown config key 'task.bowls'"),
+        (["seed=abc"], "'seed' must be a int"),
+        (["method.name=ppo"], "'method.name' must be one of"),
+        (["task.bowl=[1,2]"], "'task.bowl' must be"),
+        (["budget=0"], "'budget' must be >= 1"),
+        (["seed"], "key=value"),
+        (["task=1"], "'task' is a section"),
+    ],
+)
+def test_bad_overrides(overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        load_config(FEEDING, overrides)
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("method:\n  nme: gplvm\n")
+    with pytest.raises(ConfigError, match="unknown config key 'method.nme'"):
+        load_config(bad)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["run", FEEDING, "sed=1"], "unknown config key 'sed'"),
+        (["run", "nope.yaml"], "does not exist"),
+        (["run", FEEDING, "task.demos=missing.npz", "output.dir=OUT"], "task.demos"),
+    ],
+)
+def test_cli_errors_are_one_line(args, message, capsys, tmp_path):
+    args = [a.replace("OUT", str(tmp_path / "o")) for a in args]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def tiny(tmp_path, method, **extra):
+    overrides = [f"method.name={method}", "budget=3", "method.n_seed=3", "task.n_demos=12",
+                 "method.latent_dim=2", "method.reps_batch=3", "method.cmaes_popsize=3",
+                 f"output.dir={tmp_path / method}"]
+    return load_config(FEEDING, overrides + [f"{k}={v}" for k, v in extra.items()])
+
+
+@pytest.mark.parametrize("method", ["mi-gplvm", "gplvm", "reps", "cmaes", "bo-full"])
+def test_tiny_end_to_end_run_of_each_method(tmp_path, method):
+    config = tiny(tmp_path, method)
+    summary = run_experiment(config, progress=False)
+    out = tmp_path / method
+    with (out / "history.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0].keys()) == CSV_COLUMNS
+    demo_rows = [r for r in rows if r["phase"] == "demo"]
+    run_rows = [r for r in rows if r["phase"] != "demo"]
+    assert len(demo_rows) == 12 and len(run_rows) == 6
+    assert [int(r["rollout"]) for r in run_rows] == list(range(6))
+    assert {r["method"] for r in rows} == {method}
+    expected_phases = {"reps": {"search"}, "cmaes": {"search"}}.get(method, {"seed", "search"})
+    assert {r["phase"] for r in run_rows} == expected_phases
+    assert all(float(r["distance_m"]) >= 0 for r in run_rows)
+    assert summary["n_rollouts"] == 6 and (out / "summary.json").exists()
+    assert (out / "plots" / "learning_curve.png").stat().st_size > 0
+    assert json.loads((out / "summary.json").read_text())["method"] == method
+
+
+def test_existing_run_is_not_clobbered(tmp_path):
+    config = tiny(tmp_path, "gplvm")
+    run_experiment(config, progress=False)
+    with pytest.raises(ConfigError, match="--resume"):
+        run_experiment(config, progress=False)
+    run_experiment(config, overwrite=True, progress=False)
+
+
+def test_resume_with_other_config_is_refused(tmp_path):
+    run_experiment(tiny(tmp_path, "gplvm"), progress=False)
+    with pytest.raises(ConfigError, match="different config"):
+        run_experiment(tiny(tmp_path, "gplvm", seed=5), resume=True, progress=False)
+
+
+def run_rows(path):
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(f)]
+
+
+def test_sigkilled_run_resumes_to_the_same_rows(tmp_path):
+    base = ["method.name=mi-gplvm", "task.name=point-reach", "task.bowl=[0.5,0.0,0.0]", "task.n_demos=20",
+            "method.latent_dim=2", "method.n_seed=4", "budget=10", "output.plots=false"]
+    reference = tmp_path / "reference"
+    assert main(["run", FEEDING, *base, f"output.dir={reference}", "--quiet"]) == 0
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "torchlatent.cli", "run", FEEDING, *base, f"output.dir={killed}", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    jsonl = killed / "rollouts.jsonl"
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if jsonl.exists() and len(jsonl.read_text().splitlines()) >= 6:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    n_done = len(jsonl.read_text().splitlines())
+    assert 6 <= n_done < 14, "the run finished before it could be killed"
+    assert main(["run", FEEDING, *base, f"output.dir={killed}", "--resume", "--quiet"]) == 0
+    rows = run_rows(killed / "history.csv")
+    assert rows == run_rows(reference / "history.csv")
+    rollouts = [r["rollout"] for r in rows if r["phase"] != "demo"]
+    assert rollouts == [str(i) for i in range(14)]

@@ -1,0 +1,95 @@
+"""Learning curves and results table of a sweep (paper Figs. 8-9)."""
+
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+
+import numpy as np
+
+from .records import read_history_csv
+
+
+def collect(sweep_dir: Path) -> dict[str, list[Path]]:
+    """Run directories with a summary.json, grouped by method label."""
+    groups: dict[str, list[Path]] = {}
+    for summary in sorted(Path(sweep_dir).glob("*/seed*/summary.json")):
+        groups.setdefault(summary.parent.parent.name, []).append(summary.parent)
+    if not groups:
+        raise ValueError(f"sweep_dir {sweep_dir} holds no finished runs")
+    return groups
+
+
+def results_table(groups: dict[str, list[Path]]) -> list[dict]:
+    """Per method: runs, median executions to 1 cm and 3 mm (runs that never got there count as
+    missing; how many did is shown), median best distance after n_seed + 30 executions."""
+    table = []
+    for label, runs in groups.items():
+        summaries = [json.loads((r / "summary.json").read_text()) for r in runs]
+
+        def median_of(key):
+            values = [s[key] for s in summaries if s[key] is not None]
+            return (statistics.median(values) if values else None), len(values)
+
+        to_1cm, n_1cm = median_of("rollouts_to_1cm")
+        to_3mm, n_3mm = median_of("rollouts_to_3mm")
+        table.append({"method": label, "runs": len(runs), "median_rollouts_to_1cm": to_1cm, "reached_1cm": n_1cm,
+                      "median_rollouts_to_3mm": to_3mm, "reached_3mm": n_3mm,
+                      "median_best_distance_after_30_search_cm":
+                          100 * statistics.median(s["best_distance_after_30_search_m"] for s in summaries)})
+    return table
+
+
+def markdown_table(table: list[dict]) -> str:
+    """The results table as Markdown."""
+    def fmt(value, reached, runs):
+        return "never" if value is None else f"{value:g} ({reached}/{runs} runs)"
+
+    lines = ["| method | runs | median executions to 1 cm | median executions to 3 mm | best distance after 30 search rollouts (median, cm) |",
+             "|---|---|---|---|---|"]
+    for row in table:
+        lines.append(f"| {row['method']} | {row['runs']} | {fmt(row['median_rollouts_to_1cm'], row['reached_1cm'], row['runs'])} | "
+                     f"{fmt(row['median_rollouts_to_3mm'], row['reached_3mm'], row['runs'])} | "
+                     f"{row['median_best_distance_after_30_search_cm']:.2f} |")
+    return "\n".join(lines)
+
+
+def plot_curves(groups: dict[str, list[Path]], path: Path) -> None:
+    """Median and quartile band of -log10(-R) per sample, demos first, one panel per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(groups), 1, figsize=(8, 2.4 * len(groups)), sharex=True, sharey=True,
+                             squeeze=False)
+    for ax, (label, runs) in zip(axes[:, 0], groups.items()):
+        curves = []
+        for run in runs:
+            rows = read_history_csv(run / "history.csv")
+            curves.append([r["score"] for r in rows])
+        length = min(len(c) for c in curves)
+        scores = np.array([c[:length] for c in curves])
+        n_demo = sum(r["phase"] == "demo" for r in read_history_csv(runs[0] / "history.csv"))
+        x = np.arange(length)
+        q1, med, q3 = np.percentile(scores, [25, 50, 75], axis=0)
+        ax.fill_between(x[n_demo:], q1[n_demo:], q3[n_demo:], color="tab:blue", alpha=0.3, lw=0)
+        ax.plot(x[n_demo:], med[n_demo:], color="tab:blue", lw=1.5, label=f"{label}: median, quartiles ({len(runs)} seeds)")
+        ax.scatter(x[:n_demo], scores[0, :n_demo], s=8, color="tab:green", label="demonstrations")
+        ax.axhline(4.0, color="grey", lw=0.8, ls="--")
+        ax.set_ylabel("-log10(-R)")
+        ax.legend(fontsize=7, loc="upper left")
+    axes[-1, 0].set_xlabel("sample (demonstrations first, then executions)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def report_sweep(sweep_dir: Path) -> str:
+    """Write learning_curves.png and results.md into ``sweep_dir``; returns the table."""
+    groups = collect(sweep_dir)
+    plot_curves(groups, Path(sweep_dir) / "learning_curves.png")
+    table = markdown_table(results_table(groups))
+    (Path(sweep_dir) / "results.md").write_text(table + "\n")
+    return table
