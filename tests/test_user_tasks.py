@@ -1,0 +1,181 @@
+import io
+import json
+
+import pytest
+import torch
+
+from torchlatent import FailureGuard, load_checkpoint, run_latent_bo
+from torchlatent.cli import main
+from torchlatent.experiments.config import load_config
+from torchlatent.experiments.records import read_history_csv
+from torchlatent.experiments.runner import run_experiment, suggest_next
+from torchlatent.tasks import FeedingTask, InteractiveTask, PointReachTask
+
+CUSTOM = "experiments/configs/custom_task.yaml"
+
+
+def small_custom(tmp_path, **extra):
+    overrides = [f"output.dir={tmp_path / 'run'}", "budget=4", "method.n_seed=4", "task.n_demos=12",
+                 "method.latent_dim=2", "output.plots=false"]
+    return load_config(CUSTOM, overrides + [f"{k}={v}" for k, v in extra.items()])
+
+
+def test_user_task_named_in_yaml_runs_end_to_end(tmp_path):
+    summary = run_experiment(small_custom(tmp_path), progress=False)
+    assert summary["n_rollouts"] == 8 and summary["best_distance_m"] is not None
+    rows = read_history_csv(tmp_path / "run" / "history.csv")
+    assert [r["phase"] for r in rows].count("demo") == 12
+
+
+def test_cli_runs_the_user_task(tmp_path, capsys):
+    assert main(["run", CUSTOM, f"output.dir={tmp_path / 'cli'}", "budget=2", "method.n_seed=3",
+                 "task.n_demos=10", "method.latent_dim=2", "--quiet"]) == 0
+    assert "results in" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "override, match",
+    [("task.target=nosuchmodule:Task", "cannot import module"),
+     ("task.target=experiments.examples.reach_task:Nope", "has no attribute"),
+     ("task.options={speed: 3}", "task.options")],
+)
+def test_bad_user_task(tmp_path, override, match):
+    key, value = override.split("=", 1)
+    with pytest.raises(ValueError, match=match):
+        run_experiment(small_custom(tmp_path, **{key: value}), progress=False)
+
+
+def test_suggest_is_the_rollout_the_run_executes_next(tmp_path):
+    config = small_custom(tmp_path)
+    run_experiment(config, progress=False)
+    jsonl = tmp_path / "run" / "rollouts.jsonl"
+    lines = jsonl.read_text().splitlines()
+    jsonl.write_text("\n".join(lines[:5]) + "\n")  # as if stopped after 5 rollouts
+    suggested = suggest_next(tmp_path / "run")
+    assert torch.allclose(suggested, torch.tensor(json.loads(lines[5])["commanded"], dtype=torch.float64))
+    assert len(jsonl.read_text().splitlines()) == 5  # nothing executed or written
+    jsonl.write_text("\n".join(lines) + "\n")
+    assert suggest_next(tmp_path / "run") is None
+
+
+def test_cli_suggest_prints_a_trajectory(tmp_path, capsys):
+    config = small_custom(tmp_path)
+    run_experiment(config, progress=False)
+    lines = (tmp_path / "run" / "rollouts.jsonl").read_text().splitlines()
+    (tmp_path / "run" / "rollouts.jsonl").write_text("\n".join(lines[:3]) + "\n")
+    assert main(["suggest", str(tmp_path / "run"), "--out", str(tmp_path / "next.csv")]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "phase,q0,q1,q2" and len(out) == 81
+    assert (tmp_path / "next.csv").exists()
+
+
+def test_checkpoint_of_a_run(tmp_path):
+    run_experiment(small_custom(tmp_path), progress=False)
+    model, bo = load_checkpoint(tmp_path / "run" / "model.pt")
+    assert bo.train_X.shape == (8, 2)
+    weights, paths = model.decode(bo.suggest())
+    assert paths.shape == (1, 80, 3)
+    torch.save({"x": 1}, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="not a torchlatent checkpoint"):
+        load_checkpoint(tmp_path / "bad.pt")
+
+
+class FlakyTask(PointReachTask):
+    """Raises on every third rollout."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls = 0
+
+    def rollout(self, trajectory):
+        self.calls += 1
+        if self.calls % 3 == 0:
+            raise ConnectionError("robot did not answer")
+        return super().rollout(trajectory)
+
+
+def test_failing_rollouts_are_recorded_and_the_run_goes_on():
+    task = FlakyTask()
+    demos = task.demonstrations(12, n_steps=40)
+    guarded = FailureGuard(task)
+    with pytest.warns(RuntimeWarning, match="robot did not answer"):
+        history = run_latent_bo(guarded, demos, 5, latent_dim=2, n_seed=4, progress=False)
+    failed = [r for r in history.records if r.info.get("failed")]
+    assert len(failed) == 3 and len(history.records) == 9
+    worst = min(history.demo_rewards.min().item(), *(r.reward for r in history.records if not r.info.get("failed")))
+    assert failed[0].reward <= worst + 1e-12 and "ConnectionError" in failed[0].info["error"]
+
+
+def test_failure_stops_the_run_when_asked():
+    task = FlakyTask()
+    with pytest.raises(ConnectionError):
+        run_latent_bo(FailureGuard(task, on_failure="stop"), task.demonstrations(12, n_steps=40), 5,
+                      latent_dim=2, n_seed=4, progress=False)
+
+
+def test_failed_rollouts_in_history_csv(tmp_path, monkeypatch):
+    import experiments.examples.reach_task as module
+
+    calls = {"n": 0}
+    original = module.ReachTask.rollout
+
+    def flaky(self, trajectory):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise RuntimeError("gripper fault")
+        return original(self, trajectory)
+
+    monkeypatch.setattr(module.ReachTask, "rollout", flaky)
+    with pytest.warns(RuntimeWarning):
+        summary = run_experiment(small_custom(tmp_path), progress=False)
+    rows = read_history_csv(tmp_path / "run" / "history.csv")
+    assert [r["error"] for r in rows if r["phase"] != "demo"][1] == "RuntimeError: gripper fault"
+    assert summary["n_failed_rollouts"] == 1
+
+
+def test_interactive_executor_with_scripted_input(tmp_path):
+    answers = iter(["-0.5", "not a number", "-0.25"])
+    shown = io.StringIO()
+    task = InteractiveTask(tmp_path, reward=lambda path: -1.0, dof_names=["x", "y", "z"],
+                           input_fn=lambda prompt: next(answers), output=shown)
+    trajectory = torch.zeros(5, 3, dtype=torch.float64)
+    first = task.rollout(trajectory)
+    second = task.rollout(trajectory + 1)
+    assert (first.reward, second.reward) == (-0.5, -0.25)
+    assert (tmp_path / "rollout_000.csv").read_text().startswith("phase,x,y,z")
+    assert "not a finite number" in shown.getvalue()
+    assert task.reward(trajectory) == -1.0
+    with pytest.raises(RuntimeError, match="no reward"):
+        InteractiveTask(tmp_path, input_fn=lambda p: (_ for _ in ()).throw(EOFError())).rollout(trajectory)
+
+
+def test_interactive_executor_reads_reward_and_executed_files(tmp_path):
+    (tmp_path / "rollout_000.reward").write_text("-0.125\n")
+    (tmp_path / "rollout_000.executed.csv").write_text("phase,q0,q1\n0,1,2\n1,3,4\n")
+    task = InteractiveTask(tmp_path, wait_for_files=True, output=io.StringIO())
+    rollout = task.rollout(torch.zeros(2, 2))
+    assert rollout.reward == -0.125
+    assert torch.equal(rollout.executed, torch.tensor([[1.0, 2.0], [3.0, 4.0]], dtype=torch.float64))
+
+
+def test_interactive_run_through_the_loop(tmp_path):
+    reach = PointReachTask()
+    demos = reach.demonstrations(10, n_steps=30)
+    rewards = iter(str(-0.01 / (k + 1)) for k in range(100))
+    task = InteractiveTask(tmp_path, reward=reach.reward, input_fn=lambda p: next(rewards), output=io.StringIO())
+    history = run_latent_bo(task, demos, 2, latent_dim=2, n_seed=3, progress=False)
+    assert [r.reward for r in history.records] == [-0.01 / (k + 1) for k in range(5)]
+    assert len(list(tmp_path.glob("rollout_*.csv"))) == 5
+
+
+def test_joint_space_feeding():
+    task = FeedingTask(space="joint")
+    demos = task.load_demonstrations()
+    assert demos.shape == (50, 150, 7)
+    cartesian = FeedingTask().load_demonstrations()
+    assert torch.allclose(task.kinematics.position(demos), cartesian, atol=1e-7)
+    rollout = task.rollout(demos[0])
+    assert rollout.executed.shape == (150, 7) and rollout.info["tracking_error_m"] < 5e-3
+    history = run_latent_bo(task, demos[:12], 1, latent_dim=2, n_seed=3, progress=False)
+    assert history.records[0].weights.shape == (77,)
+
