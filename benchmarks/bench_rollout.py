@@ -41,7 +41,8 @@ def main():
         bare.append(time.perf_counter() - start)
     m_roll, m_bare = statistics.median(rollout), statistics.median(bare)
     print(f"threads={args.threads} repeats={args.repeats} sim steps={n_steps}")
-    print(f"rollout (IK + execution + FK): median {1000 * m_roll:.1f} ms (of which IK {1000 * statistics.median(ik):.1f} ms)")
+    m_ik = statistics.median(ik)
+    print(f"rollout (IK + execution + FK): median {1000 * m_roll:.1f} ms (of which IK {1000 * m_ik:.1f} ms)")
     print(f"bare mj_step x {n_steps}: median {1000 * m_bare:.1f} ms")
     print(f"ratio: {m_roll / m_bare:.1f}")
 

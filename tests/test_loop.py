@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from torchlatent import History, Rollout, Task, run_latent_bo
-from torchlatent.wrappers import ReplayMismatchError, ReplayTask
 from torchlatent.tasks import PointReachTask
+from torchlatent.wrappers import ReplayMismatchError, ReplayTask
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,3 @@
-import warnings
 
 import numpy as np
 import pytest
@@ -23,7 +22,8 @@ def dh_ee_position(q):
     T[2, 3] = SHOULDER_HEIGHT
     for (a, alpha, d), theta in zip(DH, q):
         ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
-        T = T @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1]])
+        T = T @ np.array([[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st],
+                          [0, sa, ca, d], [0, 0, 0, 1]])
     return (T @ np.array([0, 0, SPOON, 1.0]))[:3]
 
 
@@ -143,3 +143,16 @@ def test_diverging_simulation_gives_penalty_and_warning():
     with pytest.warns(RuntimeWarning, match="diverged"):
         rollout = task.rollout(feeding_path())
     assert rollout.reward == -1.0 and rollout.info["diverged"]
+
+
+def test_render_scene_to_png(tmp_path):
+    from torchlatent.sim.render import RenderingUnavailable, render_scene
+
+    try:
+        path = render_scene(load_model(), tmp_path / "scene.png", paths=[feeding_path().numpy()], width=160, height=120)
+    except RenderingUnavailable as err:
+        pytest.skip(str(err))
+    import matplotlib.pyplot as plt
+
+    image = plt.imread(path)
+    assert image.shape[:2] == (120, 160) and image[..., :3].std() > 0.01  # not a blank frame

@@ -12,7 +12,12 @@ from __future__ import annotations
 import warnings
 
 import torch
-from botorch.acquisition import LogExpectedImprovement, UpperConfidenceBound, qLogExpectedImprovement, qUpperConfidenceBound
+from botorch.acquisition import (
+    LogExpectedImprovement,
+    UpperConfidenceBound,
+    qLogExpectedImprovement,
+    qUpperConfidenceBound,
+)
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
 from botorch.models.transforms import Normalize, Standardize

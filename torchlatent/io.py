@@ -47,7 +47,8 @@ def _check_demo(values: np.ndarray, times: np.ndarray | None, where: str) -> Non
         raise ValueError(f"{where}: contains NaN or inf")
     if times is not None:
         if times.shape != (values.shape[0],):
-            raise ValueError(f"{where}: field '{TIME_COLUMN}' has {times.shape[0]} entries for {values.shape[0]} samples")
+            raise ValueError(f"{where}: field '{TIME_COLUMN}' has {times.shape[0]} entries "
+                             f"for {values.shape[0]} samples")
         if not np.isfinite(times).all() or not (np.diff(times) > 0).all():
             raise ValueError(f"{where}: field '{TIME_COLUMN}' must increase strictly and be finite")
 

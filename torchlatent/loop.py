@@ -92,11 +92,9 @@ def run_latent_bo(
         The :class:`History` of the run; the same seed gives the same history.
     """
     n_iterations = check_positive_int(n_iterations, "n_iterations", minimum=0)
-    n_seed = check_positive_int(n_seed, "n_seed", minimum=2)
     with torch_threads(), seeded(seed):
         data = DemoSet(task, demos, n_basis)
-        if n_seed > len(data):
-            raise ValueError(f"n_seed={n_seed} exceeds the number of demos {len(data)}")
+        seed_idx = data.seed_indices(n_seed, seed)
         gplvm = MIGPLVM(latent_dim=latent_dim, weighting=weighting, **(gplvm_options or {}))
         gplvm.fit(data.weights, data.rewards)
         history = History(data.rewards, gplvm.mi, gplvm.latent)
@@ -109,7 +107,6 @@ def run_latent_bo(
             record = execute(latent, gplvm.decode(latent), phase)
             bo.observe(latent.unsqueeze(0), torch.tensor([record.reward]))
 
-        seed_idx = torch.randperm(len(data), generator=torch.Generator().manual_seed(seed))[:n_seed]
         for latent in gplvm.latent[seed_idx]:
             step(latent, "seed")
         for _ in range(n_iterations):

@@ -147,7 +147,8 @@ class ProMP:
     def from_state(cls, state: dict) -> "ProMP":
         """The ProMP saved by :meth:`state`."""
         promp = cls(n_basis=state["n_basis"], width=state["width"], ridge=state["ridge"])
-        promp.n_dof, promp.mu_w, promp.Sigma_w, promp.Sigma_z = (state[k] for k in ("n_dof", "mu_w", "Sigma_w", "Sigma_z"))
+        for key in ("n_dof", "mu_w", "Sigma_w", "Sigma_z"):
+            setattr(promp, key, state[key])
         return promp
 
     def _require_fit(self) -> None:

@@ -8,7 +8,7 @@ from collections.abc import Callable
 import torch
 from tqdm.auto import tqdm
 
-from ._checks import as_tensor
+from ._checks import as_tensor, check_positive_int
 from .history import History, RolloutRecord
 from .promp import ProMP, _as_demo_list
 from .task import Task
@@ -40,9 +40,10 @@ class RolloutRecorder:
         """Execute ``weights`` (D,), found at search-space ``point``, in ``phase``."""
         trajectory = self.promp.trajectory(weights, self.n_steps)
         rollout = self.task.rollout(trajectory)
+        executed = torch.as_tensor(rollout.executed, dtype=torch.float64)
         record = RolloutRecord(len(self.history.records), phase, point.detach().clone(), weights.detach().clone(),
-                               torch.as_tensor(rollout.executed, dtype=torch.float64), trajectory, float(rollout.reward),
-                               time.perf_counter() - self.start, dict(rollout.info or {}))
+                               executed, trajectory, float(rollout.reward), time.perf_counter() - self.start,
+                               dict(rollout.info or {}))
         self.history.records.append(record)
         best = self.history.best()
         self.bar.set_postfix(best=_progress_label(best), refresh=False)
@@ -81,3 +82,10 @@ class DemoSet:
 
     def __len__(self) -> int:
         return len(self.trajectories)
+
+    def seed_indices(self, n_seed: int, seed: int) -> torch.Tensor:
+        """``n_seed`` distinct demo indices drawn at random with ``seed``: the seed rollouts."""
+        n_seed = check_positive_int(n_seed, "n_seed", minimum=2)
+        if n_seed > len(self):
+            raise ValueError(f"n_seed={n_seed} exceeds the number of demos {len(self)}")
+        return torch.randperm(len(self), generator=torch.Generator().manual_seed(seed))[:n_seed]

@@ -22,11 +22,9 @@ def run_bo_full(task: Task, demos, n_iterations: int, n_seed: int = 10, seed: in
                 progress: bool = True) -> History:
     """``n_seed`` demos executed as they are, then ``n_iterations`` BO rollouts in weight space."""
     n_iterations = check_positive_int(n_iterations, "n_iterations", minimum=0)
-    n_seed = check_positive_int(n_seed, "n_seed", minimum=2)
     with torch_threads(), seeded(seed):
         data = DemoSet(task, demos, n_basis)
-        if n_seed > len(data):
-            raise ValueError(f"n_seed={n_seed} exceeds the number of demos {len(data)}")
+        seed_idx = data.seed_indices(n_seed, seed)
         history = History(data.rewards)
         execute = RolloutRecorder(task, data.promp, data.n_steps, history, n_seed + n_iterations, callback, progress)
         box = torch.stack([data.weights.min(0).values, data.weights.max(0).values])
@@ -35,7 +33,7 @@ def run_bo_full(task: Task, demos, n_iterations: int, n_seed: int = 10, seed: in
         def step(w: torch.Tensor, phase: str) -> None:
             bo.observe(w.unsqueeze(0), torch.tensor([execute(w, w, phase).reward]))
 
-        for i in torch.randperm(len(data), generator=torch.Generator().manual_seed(seed))[:n_seed]:
+        for i in seed_idx:
             step(data.weights[i], "seed")
         for _ in range(n_iterations):
             step(bo.suggest()[0], "search")

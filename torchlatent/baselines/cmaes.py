@@ -34,7 +34,8 @@ def run_cmaes(task: Task, demos, budget: int, sigma: float = 1.0, popsize: int =
         while len(history.records) < budget:
             candidates = es.ask()
             n = min(len(candidates), budget - len(history.records))
-            rewards = [execute(torch.from_numpy(x), torch.from_numpy(x).to(DTYPE), "search").reward for x in candidates[:n]]
+            points = [torch.from_numpy(x).to(DTYPE) for x in candidates[:n]]
+            rewards = [execute(w, w, "search").reward for w in points]
             if n == len(candidates):
                 es.tell(candidates, list(-np.asarray(rewards)))
         execute.close()

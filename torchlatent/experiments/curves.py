@@ -3,37 +3,36 @@
 from __future__ import annotations
 
 import json
+import math
 import statistics
 from pathlib import Path
 
 import numpy as np
 
+from .config import METHODS
 from .records import read_history_csv
 
 
 def collect(sweep_dir: Path) -> dict[str, list[Path]]:
-    """Run directories with a summary.json, grouped by method label."""
+    """Run directories with a summary.json, grouped by method label, latent methods first."""
     groups: dict[str, list[Path]] = {}
     for summary in sorted(Path(sweep_dir).glob("*/seed*/summary.json")):
         groups.setdefault(summary.parent.parent.name, []).append(summary.parent)
     if not groups:
         raise ValueError(f"sweep_dir {sweep_dir} holds no finished runs")
-    return groups
+    rank = {m: i for i, m in enumerate(METHODS)}
+    return dict(sorted(groups.items(), key=lambda item: (rank.get(item[0].split("-eps")[0], len(rank)), item[0])))
 
 
 def results_table(groups: dict[str, list[Path]]) -> list[dict]:
-    """Per method: runs, median executions to 1 cm and 3 mm (runs that never got there count as
-    missing; how many did is shown), median best distance after n_seed + 30 executions."""
+    """Per method: runs, median executions to 1 cm and 3 mm over all runs (a run that never got
+    there counts as infinitely many; how many got there is shown), median best distance after
+    n_seed + 30 executions."""
     table = []
     for label, runs in groups.items():
         summaries = [json.loads((r / "summary.json").read_text()) for r in runs]
-
-        def median_of(key):
-            values = [s[key] for s in summaries if s[key] is not None]
-            return (statistics.median(values) if values else None), len(values)
-
-        to_1cm, n_1cm = median_of("rollouts_to_1cm")
-        to_3mm, n_3mm = median_of("rollouts_to_3mm")
+        to_1cm, n_1cm = _median_executions(summaries, "rollouts_to_1cm")
+        to_3mm, n_3mm = _median_executions(summaries, "rollouts_to_3mm")
         table.append({"method": label, "runs": len(runs), "median_rollouts_to_1cm": to_1cm, "reached_1cm": n_1cm,
                       "median_rollouts_to_3mm": to_3mm, "reached_3mm": n_3mm,
                       "median_best_distance_after_30_search_cm":
@@ -41,16 +40,24 @@ def results_table(groups: dict[str, list[Path]]) -> list[dict]:
     return table
 
 
+def _median_executions(summaries: list[dict], key: str) -> tuple[float, int]:
+    """Median of ``key`` with None as infinity, and how many runs have a value."""
+    values = [math.inf if s[key] is None else s[key] for s in summaries]
+    return statistics.median(values), sum(s[key] is not None for s in summaries)
+
+
 def markdown_table(table: list[dict]) -> str:
     """The results table as Markdown."""
     def fmt(value, reached, runs):
-        return "never" if value is None else f"{value:g} ({reached}/{runs} runs)"
+        return f"{'> budget' if math.isinf(value) else f'{value:g}'} ({reached}/{runs} runs got there)"
 
-    lines = ["| method | runs | median executions to 1 cm | median executions to 3 mm | best distance after 30 search rollouts (median, cm) |",
+    lines = ["| method | runs | median executions to 1 cm | median executions to 3 mm "
+             "| best distance after 30 search rollouts (median, cm) |",
              "|---|---|---|---|---|"]
     for row in table:
-        lines.append(f"| {row['method']} | {row['runs']} | {fmt(row['median_rollouts_to_1cm'], row['reached_1cm'], row['runs'])} | "
-                     f"{fmt(row['median_rollouts_to_3mm'], row['reached_3mm'], row['runs'])} | "
+        runs = row["runs"]
+        lines.append(f"| {row['method']} | {runs} | {fmt(row['median_rollouts_to_1cm'], row['reached_1cm'], runs)} | "
+                     f"{fmt(row['median_rollouts_to_3mm'], row['reached_3mm'], runs)} | "
                      f"{row['median_best_distance_after_30_search_cm']:.2f} |")
     return "\n".join(lines)
 
@@ -75,7 +82,8 @@ def plot_curves(groups: dict[str, list[Path]], path: Path) -> None:
         x = np.arange(length)
         q1, med, q3 = np.percentile(scores, [25, 50, 75], axis=0)
         ax.fill_between(x[n_demo:], q1[n_demo:], q3[n_demo:], color="tab:blue", alpha=0.3, lw=0)
-        ax.plot(x[n_demo:], med[n_demo:], color="tab:blue", lw=1.5, label=f"{label}: median, quartiles ({len(runs)} seeds)")
+        ax.plot(x[n_demo:], med[n_demo:], color="tab:blue", lw=1.5,
+                label=f"{label}: median, quartiles ({len(runs)} seeds)")
         ax.scatter(x[:n_demo], scores[0, :n_demo], s=8, color="tab:green", label="demonstrations")
         ax.axhline(4.0, color="grey", lw=0.8, ls="--")
         ax.set_ylabel("-log10(-R)")

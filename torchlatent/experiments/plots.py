@@ -69,7 +69,8 @@ def plot_latent(history: History, path: Path) -> None:
     for ax, (i, j) in zip(axes[0], pairs):
         sc = ax.scatter(X[:, i], X[:, j], c=demo_scores, cmap="viridis", s=18, label="demos")
         for phase, marker in (("seed", "s"), ("search", "x")):
-            pts = torch.stack([r.latent for r in history.records if r.phase == phase] or [torch.full((q,), float("nan"))])
+            chosen = [r.latent for r in history.records if r.phase == phase]
+            pts = torch.stack(chosen or [torch.full((q,), float("nan"))])
             ax.scatter(pts[:, i], pts[:, j], marker=marker, c=PHASE_COLOURS[phase], s=22, label=phase)
         best = history.best().latent
         ax.scatter(best[i], best[j], marker="*", c="tab:red", s=120, label="best")

@@ -90,7 +90,8 @@ def run_method(config: dict, task, demos, callback=None, progress: bool = False)
     if m["name"] == "reps":
         return run_reps(task, demos, m["n_seed"] + budget, epsilon=m["reps_epsilon"], batch=m["reps_batch"], **common)
     if m["name"] == "cmaes":
-        return run_cmaes(task, demos, m["n_seed"] + budget, sigma=m["cmaes_sigma"], popsize=m["cmaes_popsize"], **common)
+        return run_cmaes(task, demos, m["n_seed"] + budget, sigma=m["cmaes_sigma"], popsize=m["cmaes_popsize"],
+                         **common)
     return run_bo_full(task, demos, budget, n_seed=m["n_seed"], kappa=m["kappa"], **common)
 
 

@@ -22,7 +22,7 @@ from .._checks import DTYPE, as_tensor, check_choice, check_positive_int
 from ..sim.execute import JointExecutor
 from ..sim.ik import UnreachableError, solve_ik
 from ..sim.kinematics import WamKinematics
-from ..sim.model import ASSETS, load_model, joint_limits
+from ..sim.model import ASSETS, joint_limits, load_model
 from ..task import Rollout
 from .motion import smooth_bump, via_point_path
 from .point_reach import lowest_point_reward
