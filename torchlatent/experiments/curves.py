@@ -52,7 +52,7 @@ def markdown_table(table: list[dict]) -> str:
         return f"{'> budget' if math.isinf(value) else f'{value:g}'} ({reached}/{runs} runs got there)"
 
     lines = ["| method | runs | median executions to 1 cm | median executions to 3 mm "
-             "| best distance after 30 search rollouts (median, cm) |",
+             "| best distance after n_seed + 30 executions (median, cm) |",
              "|---|---|---|---|---|"]
     for row in table:
         runs = row["runs"]
