@@ -90,7 +90,20 @@ def test_tiny_end_to_end_run_of_each_method(tmp_path, method):
     assert all(float(r["distance_m"]) >= 0 for r in run_rows)
     assert summary["n_rollouts"] == 6 and (out / "summary.json").exists()
     assert (out / "plots" / "learning_curve.png").stat().st_size > 0
+    assert (out / "plots" / "paths_3d.png").stat().st_size > 0
+    assert (out / "plots" / "latent.png").exists() == (method in ("mi-gplvm", "gplvm"))
+    assert (out / "model.pt").exists() == (method in ("mi-gplvm", "gplvm"))
     assert json.loads((out / "summary.json").read_text())["method"] == method
+
+
+def test_plot_command_redraws_a_run(tmp_path, capsys):
+    run_experiment(tiny(tmp_path, "mi-gplvm"), progress=False)
+    plots = tmp_path / "mi-gplvm" / "plots"
+    for png in plots.iterdir():
+        png.unlink()
+    assert main(["plot", str(tmp_path / "mi-gplvm")]) == 0
+    assert sorted(p.name for p in plots.iterdir()) == ["latent.png", "learning_curve.png", "paths_3d.png"]
+    assert main(["plot", str(tmp_path)]) == 2
 
 
 def test_existing_run_is_not_clobbered(tmp_path):

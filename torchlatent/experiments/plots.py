@@ -36,37 +36,42 @@ def plot_learning_curve(history: History, path: Path, title: str = "") -> None:
     plt.close(fig)
 
 
-def plot_paths_3d(demos: torch.Tensor, path: Path, best: torch.Tensor | None = None, target=None,
+def plot_paths_3d(demos: torch.Tensor, path: Path, best: list[torch.Tensor] = (), target=None,
                   title: str = "") -> None:
-    """Demonstrations (grey) and the best executed path (red) in 3-D, with the target."""
+    """Demonstrations (grey) and the best executed paths (red, best darkest) in 3-D, with the target."""
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
     for demo in demos:
         ax.plot(*demo.T.numpy(), color="grey", lw=0.6, alpha=0.6)
         ax.scatter(*demo[0].numpy(), color="tab:green", s=4)
-    if best is not None:
-        ax.plot(*best.T.numpy(), color="tab:red", lw=2.0, label="best rollout")
+    for rank, executed in enumerate(best):
+        ax.plot(*executed.T.numpy(), color="tab:red", lw=2.0 - 0.5 * rank, alpha=1.0 - 0.25 * rank,
+                label="best rollouts" if rank == 0 else None)
     if target is not None:
         ax.scatter(*torch.as_tensor(target).numpy(), color="k", s=40, marker="*", label="bowl centre")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.set_title(title)
-    if best is not None or target is not None:
+    if best or target is not None:
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def plot_latent(history: History, path: Path) -> None:
-    """2-D projections of the latent box: demos coloured by reward score, rollouts on top."""
+def plot_latent(history: History, path: Path, surrogate=None) -> None:
+    """2-D projections of the latent box: demos coloured by reward score, rollouts on top, and
+    (given the run's :class:`LatentBO`) the surrogate's mean reward on the slice through the best
+    point as grey contours."""
     X = history.demo_latent
     q = X.shape[1]
     pairs = [(i, j) for i in range(q) for j in range(i + 1, q)][:3] or [(0, 0)]
-    fig, axes = plt.subplots(1, len(pairs), figsize=(4 * len(pairs), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(pairs), figsize=(5 * len(pairs), 4), squeeze=False, layout="constrained")
     demo_scores = [score(r) for r in history.demo_rewards.tolist()]
     for ax, (i, j) in zip(axes[0], pairs):
+        if surrogate is not None and i != j:
+            _surrogate_slice(ax, surrogate, history.best().latent, i, j)
         sc = ax.scatter(X[:, i], X[:, j], c=demo_scores, cmap="viridis", s=18, label="demos")
         for phase, marker in (("seed", "s"), ("search", "x")):
             chosen = [r.latent for r in history.records if r.phase == phase]
@@ -82,6 +87,19 @@ def plot_latent(history: History, path: Path) -> None:
     plt.close(fig)
 
 
+def _surrogate_slice(ax, surrogate, through: torch.Tensor, i: int, j: int, n: int = 40) -> None:
+    low, high = surrogate.bounds
+    gi = torch.linspace(low[i].item(), high[i].item(), n, dtype=torch.float64)
+    gj = torch.linspace(low[j].item(), high[j].item(), n, dtype=torch.float64)
+    grid = through.repeat(n * n, 1)
+    mesh_i, mesh_j = torch.meshgrid(gi, gj, indexing="xy")
+    grid[:, i], grid[:, j] = mesh_i.reshape(-1), mesh_j.reshape(-1)
+    mean, _ = surrogate.predict(grid)
+    contours = ax.contourf(mesh_i.numpy(), mesh_j.numpy(), mean.reshape(n, n).numpy(), levels=12, cmap="Greys_r",
+                           alpha=0.5)
+    ax.figure.colorbar(contours, ax=ax, label="surrogate mean reward", location="bottom", shrink=0.8)
+
+
 def plot_run(out: Path, history: History, task, demos: torch.Tensor) -> list[Path]:
     """Write the run's figures to ``out/plots``; returns their paths."""
     plots = Path(out) / "plots"
@@ -93,11 +111,12 @@ def plot_run(out: Path, history: History, task, demos: torch.Tensor) -> list[Pat
         to_ee = to_ee or (lambda path: path)
         paths.append(plots / "paths_3d.png")
         target = getattr(task, "bowl", getattr(task, "target", None))
-        plot_paths_3d(torch.stack([to_ee(d) for d in demos]), paths[-1], best=to_ee(history.best().executed),
+        best = sorted(history.records, key=lambda r: r.reward, reverse=True)[:3]
+        plot_paths_3d(torch.stack([to_ee(d) for d in demos]), paths[-1], best=[to_ee(r.executed) for r in best],
                       target=target)
     if history.demo_latent is not None:
         paths.append(plots / "latent.png")
-        plot_latent(history, paths[-1])
+        plot_latent(history, paths[-1], history.surrogate)
     return paths
 
 
@@ -111,4 +130,9 @@ def replot(run_dir: Path) -> list[Path]:
         raise ValueError(f"run_dir {run_dir} holds no finished run (history.json is missing)")
     config = load_config(run_dir / "config.yaml")
     task = make_task(config)
-    return plot_run(run_dir, History.load(run_dir / "history.json"), task, load_demos(config, task))
+    history = History.load(run_dir / "history.json")
+    if (run_dir / "model.pt").is_file():
+        from ..checkpoint import load_checkpoint
+
+        history.model, history.surrogate = load_checkpoint(run_dir / "model.pt")
+    return plot_run(run_dir, history, task, load_demos(config, task))
