@@ -10,10 +10,9 @@ import statistics
 import time
 
 import torch
+from bench_loop import setting, torchlatent_iteration
 
 from torchlatent import MIGPLVM
-
-from bench_loop import setting, torchlatent_iteration
 
 
 def cholesky_loop():

@@ -10,7 +10,6 @@ import torch
 
 from ._checks import DTYPE
 
-PHASES = ("seed", "search")
 TENSOR_FIELDS = ("latent", "weights", "executed", "commanded")
 
 
@@ -98,7 +97,7 @@ class History:
     def load(cls, path) -> "History":
         """Read a history written by :meth:`save`."""
         payload = json.loads(Path(path).read_text())
-        as_t = lambda x: None if x is None else torch.tensor(x, dtype=DTYPE)  # noqa: E731
+        as_t = lambda x: None if x is None else torch.tensor(x, dtype=DTYPE)
         records = [
             RolloutRecord(
                 **{**r, **{k: as_t(r[k]) for k in TENSOR_FIELDS}}

@@ -79,12 +79,12 @@ def mutual_information(
         return torch.zeros(W.shape[1], dtype=DTYPE)
     if estimator == "binned":
         bins = default_bins(n) if bins is None else check_positive_int(bins, "bins", minimum=2)
-        estimate = lambda rewards: _binned_mi(W, rewards, bins, miller_madow=correction == "miller-madow")  # noqa: E731
+        estimate = lambda rewards: _binned_mi(W, rewards, bins, miller_madow=correction == "miller-madow")
     else:
         k = check_positive_int(k, "k")
         if k >= n:
             raise ValueError(f"k must be smaller than the number of samples {n}, got {k}")
-        estimate = lambda rewards: _ksg_mi(W, rewards, k)  # noqa: E731
+        estimate = lambda rewards: _ksg_mi(W, rewards, k)
     mi = estimate(R)
     if correction == "permutation":
         generator = torch.Generator().manual_seed(seed)

@@ -57,7 +57,7 @@ class RunRecords:
     @staticmethod
     def as_replay(entries: list[dict]) -> list[tuple[torch.Tensor, Rollout]]:
         """(commanded trajectory, Rollout) pairs for :class:`torchlatent.replay.ReplayTask`."""
-        as_t = lambda x: torch.tensor(x, dtype=torch.float64)  # noqa: E731
+        as_t = lambda x: torch.tensor(x, dtype=torch.float64)
         return [(as_t(e["commanded"]), Rollout(as_t(e["executed"]), e["reward"], e["info"])) for e in entries]
 
     def start(self, demo_rewards: torch.Tensor, demo_distances: list[float], entries: list[dict]) -> None:

@@ -60,7 +60,7 @@ class JointExecutor:
         n_ctrl = int(round(duration / self.model.opt.timestep)) + 1
         t_ctrl = np.linspace(0.0, duration, n_ctrl)
         t_sample = np.linspace(0.0, duration, T)
-        interp = lambda y: np.stack([np.interp(t_ctrl, t_sample, y[:, j]) for j in range(y.shape[1])], 1)  # noqa: E731
+        interp = lambda y: np.stack([np.interp(t_ctrl, t_sample, y[:, j]) for j in range(y.shape[1])], 1)
         return interp(q_ref), interp(qd), interp(qdd)
 
     def run(self, q_ref: np.ndarray, duration: float) -> Execution:

@@ -146,7 +146,7 @@ class FeedingTask:
         n = check_positive_int(n, "n")
         n_steps = check_positive_int(n_steps, "n_steps", minimum=10)
         g = torch.Generator().manual_seed(self.seed if seed is None else int(seed))
-        rand = lambda *shape: torch.rand(*shape, dtype=DTYPE, generator=g)  # noqa: E731
+        rand = lambda *shape: torch.rand(*shape, dtype=DTYPE, generator=g)
         centre, half = START_AREA
         start_centre = torch.tensor(centre, dtype=DTYPE)
         end_centre = self.mouth + torch.tensor(MOUTH_APPROACH, dtype=DTYPE)

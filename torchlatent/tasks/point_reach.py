@@ -91,7 +91,7 @@ class PointReachTask:
         n = check_positive_int(n, "n")
         n_steps = check_positive_int(n_steps, "n_steps", minimum=10)
         g = torch.Generator().manual_seed(int(seed))
-        rand = lambda *shape: torch.rand(*shape, dtype=DTYPE, generator=g)  # noqa: E731
+        rand = lambda *shape: torch.rand(*shape, dtype=DTYPE, generator=g)
         start = torch.tensor([0.2, -0.3, 0.3], dtype=DTYPE)
         end = torch.tensor([0.3, 0.3, 0.35], dtype=DTYPE)
         demos = []
