@@ -148,3 +148,19 @@ def test_sigkilled_run_resumes_to_the_same_rows(tmp_path):
     assert rows == run_rows(reference / "history.csv")
     rollouts = [r["rollout"] for r in rows if r["phase"] != "demo"]
     assert rollouts == [str(i) for i in range(14)]
+
+
+def test_reprojection_study(tmp_path):
+    from torchlatent.experiments.reprojection import run_reprojection_study
+
+    config = load_config("experiments/configs/reprojection.yaml",
+                         ["reprojection.n_splits=2", "task.n_demos=12", "method.latent_dim=2",
+                          f"output.dir={tmp_path}"])
+    summary = run_reprojection_study(config)
+    with (tmp_path / "reprojection.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 2 * 12  # splits x models x demos
+    assert sum(r["set"] == "validation" for r in rows) == 2 * 2 * 4  # 30 % of 12, rounded
+    assert set(summary) == {"gplvm/train", "gplvm/validation", "mi-gplvm/train", "mi-gplvm/validation"}
+    assert all(float(r["trajectory_error_m"]) >= 0 for r in rows)
+    assert (tmp_path / "reprojection.png").stat().st_size > 0

@@ -94,3 +94,16 @@ def test_bad_arguments():
     promp.fit(torch.zeros(2, 10, 2))
     with pytest.raises(ValueError, match="weights"):
         promp.trajectory(torch.zeros(5), 10)
+
+
+def test_weights_leave_the_fit_untouched():
+    g = torch.Generator().manual_seed(4)
+    promp = ProMP(n_basis=5)
+    W = promp.fit(torch.randn(6, 30, 2, generator=g, dtype=torch.float64))
+    mu = promp.mu_w.clone()
+    other = torch.randn(3, 30, 2, generator=g, dtype=torch.float64)
+    assert promp.weights(other).shape == (3, 10)
+    assert torch.equal(promp.mu_w, mu)
+    assert torch.allclose(promp.weights(promp.trajectory(W, 30)), W, atol=1e-6)
+    with pytest.raises(ValueError, match="fitted to 2"):
+        promp.weights(torch.zeros(2, 30, 3))

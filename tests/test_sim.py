@@ -156,3 +156,13 @@ def test_render_scene_to_png(tmp_path):
 
     image = plt.imread(path)
     assert image.shape[:2] == (120, 160) and image[..., :3].std() > 0.01  # not a blank frame
+
+
+def test_shipped_demos_are_regenerated_exactly():
+    import numpy as np
+
+    from torchlatent.tasks.feeding import DEFAULT_DEMOS
+
+    with np.load(DEFAULT_DEMOS) as archive:
+        shipped = torch.from_numpy(archive["joints"])
+    assert torch.equal(FeedingTask(space="joint").demonstrations(50), shipped)

@@ -79,8 +79,24 @@ class ProMP:
             W: (N, r * n_basis) least-squares weights. Also stores ``mu_w`` (D,), ``Sigma_w``
             (D, D) and ``Sigma_z`` (r, r), the maximum-likelihood estimates.
         """
+        W, resid = self._least_squares(trajectories)
+        self.n_dof = resid.shape[1]
+        self.mu_w = W.mean(0)
+        centred = W - self.mu_w
+        self.Sigma_w = centred.T @ centred / W.shape[0]
+        self.Sigma_z = resid.T @ resid / resid.shape[0]
+        return W
+
+    def weights(self, trajectories) -> torch.Tensor:
+        """Least-squares weights (N, D) of trajectories, leaving the fitted distribution as it is."""
+        W, resid = self._least_squares(trajectories)
+        if self.n_dof is not None and resid.shape[1] != self.n_dof:
+            raise ValueError(f"trajectories have {resid.shape[1]} DoF, the ProMP was fitted to {self.n_dof}")
+        return W
+
+    def _least_squares(self, trajectories) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-demo ridge least squares: weights (N, D) and stacked residuals (sum T_n, r)."""
         demos = _as_demo_list(trajectories, "trajectories")
-        n_dof = demos[0].shape[1]
         weights, residuals = [], []
         for demo in demos:
             phi = self.basis(demo.shape[0])
@@ -88,14 +104,7 @@ class ProMP:
             coeffs = torch.cholesky_solve(phi.T @ demo, torch.linalg.cholesky(gram))  # (n_basis, r)
             weights.append(coeffs.T.reshape(-1))
             residuals.append(demo - phi @ coeffs)
-        W = torch.stack(weights)
-        resid = torch.cat(residuals)
-        self.n_dof = n_dof
-        self.mu_w = W.mean(0)
-        centred = W - self.mu_w
-        self.Sigma_w = centred.T @ centred / W.shape[0]
-        self.Sigma_z = resid.T @ resid / resid.shape[0]
-        return W
+        return torch.stack(weights), torch.cat(residuals)
 
     def trajectory(self, weights, n_steps: int) -> torch.Tensor:
         """Mean trajectory Psi^T w for weights (..., D): returns (..., n_steps, r)."""

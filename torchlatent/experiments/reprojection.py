@@ -42,8 +42,7 @@ def reprojection_rows(config: dict) -> list[dict]:
                 model = fit_latent_model(demos[sets["train"]], rewards[sets["train"]], latent_dim=m["latent_dim"],
                                          weighting=weighting, n_basis=m["n_basis"], mi_floor=m["mi_floor"])
                 latent = {"train": model.gplvm.latent,
-                          "validation": model.gplvm.project(model.promp.fit(demos[sets["validation"]]))}
-                model.promp.fit(demos[sets["train"]])
+                          "validation": model.gplvm.project(model.promp.weights(demos[sets["validation"]]))}
                 for set_name, idx in sets.items():
                     _, paths = model.decode(latent[set_name])
                     for path, i in zip(paths, idx.tolist()):
