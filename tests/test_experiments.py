@@ -164,3 +164,14 @@ def test_reprojection_study(tmp_path):
     assert set(summary) == {"gplvm/train", "gplvm/validation", "mi-gplvm/train", "mi-gplvm/validation"}
     assert all(float(r["trajectory_error_m"]) >= 0 for r in rows)
     assert (tmp_path / "reprojection.png").stat().st_size > 0
+
+
+def test_render_command(tmp_path, capsys):
+    run_experiment(tiny(tmp_path, "gplvm"), progress=False)
+    out = tmp_path / "best.png"
+    code = main(["render", str(tmp_path / "gplvm"), "--out", str(out)])
+    err = capsys.readouterr().err
+    if code == 2 and "rendering is unavailable" in err:
+        pytest.skip(err)
+    assert code == 0 and out.stat().st_size > 0
+    assert main(["render", str(tmp_path / "gplvm"), "--out", str(tmp_path / "x.gif")]) == 2

@@ -166,3 +166,20 @@ def test_shipped_demos_are_regenerated_exactly():
     with np.load(DEFAULT_DEMOS) as archive:
         shipped = torch.from_numpy(archive["joints"])
     assert torch.equal(FeedingTask(space="joint").demonstrations(50), shipped)
+
+
+def test_render_video_to_mp4(tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    import imageio.v2 as imageio
+
+    from torchlatent.sim.render import RenderingUnavailable, render_video
+
+    q_path = np.zeros((10, 7))
+    q_path[:, 1] = np.linspace(0.0, 1.0, 10)
+    try:
+        path = render_video(load_model(), q_path, tmp_path / "clip.mp4", duration=0.5, fps=10, width=64, height=48)
+    except RenderingUnavailable as err:
+        pytest.skip(str(err))
+    frames = imageio.mimread(path)
+    assert len(frames) == 6 and frames[0].shape == (48, 64, 3)
+    assert np.abs(frames[0].astype(float) - frames[-1].astype(float)).mean() > 0.5  # the arm moved

@@ -24,6 +24,9 @@ def _parser() -> argparse.ArgumentParser:
     suggest = sub.add_parser("suggest", help="print the trajectory a run would execute next, executing nothing")
     suggest.add_argument("run_dir")
     suggest.add_argument("--out", default=None, help="also write it to this CSV file")
+    render = sub.add_parser("render", help="picture or video of the best rollout of a feeding run")
+    render.add_argument("run_dir")
+    render.add_argument("--out", default=None, help="a .png or .mp4 file (default RUN_DIR/best.mp4)")
     plot = sub.add_parser("plot", help="redraw the figures of a finished run")
     plot.add_argument("run_dir")
     demos = sub.add_parser("demos", help="regenerate the shipped feeding demonstrations")
@@ -39,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.path.insert(0, os.getcwd())
     try:
         return _dispatch(args)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, FileNotFoundError, RuntimeError) as err:
         print(f"torchlatent: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -78,6 +81,10 @@ def _dispatch(args) -> int:
         print("phase," + ",".join(names))
         for k, row in enumerate(trajectory.tolist()):
             print(f"{k / (trajectory.shape[0] - 1):.6f}," + ",".join(f"{v:.6f}" for v in row))
+    elif args.command == "render":
+        from .experiments.runner import render_best
+
+        print(render_best(Path(args.run_dir), Path(args.out) if args.out else Path(args.run_dir) / "best.mp4"))
     elif args.command == "plot":
         from .experiments.plots import replot
 

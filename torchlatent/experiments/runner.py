@@ -158,6 +158,27 @@ def run_experiment(config: dict, resume: bool = False, overwrite: bool = False, 
     return summary
 
 
+def render_best(run_dir, out) -> Path:
+    """Picture (.png) or video (.mp4) of the best rollout of a finished feeding run."""
+    from ..sim.render import render_scene, render_video
+
+    run_dir, out = Path(run_dir), Path(out)
+    if not (run_dir / "history.json").is_file():
+        raise ValueError(f"run_dir {run_dir} holds no finished run (history.json is missing)")
+    config = load_config(run_dir / "config.yaml")
+    task = make_task(config)
+    if not isinstance(task, FeedingTask):
+        raise ValueError(f"run_dir {run_dir}: only feeding runs can be rendered, not {config['task']['name']!r}")
+    best = History.load(run_dir / "history.json").best()
+    q_path = task.joint_path(best.executed)
+    ee_path = [task.ee_path(best.executed).numpy()]
+    if out.suffix == ".mp4":
+        return render_video(task.model, q_path.numpy(), out, duration=task.duration, paths=ee_path)
+    if out.suffix == ".png":
+        return render_scene(task.model, out, q=q_path[q_path.shape[0] // 2].numpy(), paths=ee_path)
+    raise ValueError(f"out must end in .png or .mp4, got {out.name}")
+
+
 def suggest_next(run_dir) -> torch.Tensor | None:
     """The trajectory the run in ``run_dir`` would execute next, without executing anything.
 
