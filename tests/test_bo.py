@@ -65,3 +65,17 @@ def test_bad_input():
         bo.observe(torch.zeros(2, 1), torch.tensor([0.0, float("nan")]))
     with pytest.raises(ValueError, match="at least 2 observations"):
         bo.suggest()
+
+
+@pytest.mark.parametrize("surrogate, acquisition", [("saas-map", "logei"), ("gp", "logei")])
+def test_surrogate_and_acquisition_options(surrogate, acquisition):
+    X, R = quadratic_data()
+    bounds = torch.tensor([[-1.0, -1.0], [1.0, 1.0]], dtype=torch.float64)
+    bo = LatentBO(bounds, surrogate=surrogate, acquisition=acquisition)
+    bo.observe(X, R)
+    x = bo.suggest()
+    assert (x >= bounds[0]).all() and (x <= bounds[1]).all()
+    restored = LatentBO.from_state(bo.state())
+    assert torch.equal(restored.suggest(), x)
+    with pytest.raises(ValueError, match="surrogate"):
+        LatentBO(bounds, surrogate="rf")

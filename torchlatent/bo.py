@@ -18,7 +18,7 @@ from botorch.acquisition import (
     qLogExpectedImprovement,
     qUpperConfidenceBound,
 )
-from botorch.fit import fit_gpytorch_mll
+from botorch.fit import fit_gpytorch_mll, get_fitted_map_saas_model
 from botorch.models import SingleTaskGP
 from botorch.models.transforms import Normalize, Standardize
 from botorch.optim import optimize_acqf
@@ -27,6 +27,7 @@ from gpytorch.mlls import ExactMarginalLogLikelihood
 from ._checks import DTYPE, as_tensor, check_choice, check_positive_int
 
 ACQUISITIONS = ("ucb", "logei")
+SURROGATES = ("gp", "saas-map")
 
 
 class LatentBO:
@@ -38,6 +39,8 @@ class LatentBO:
         num_restarts, raw_samples: ``optimize_acqf`` settings.
         seed: seed of the acquisition optimiser; suggestion k uses ``seed + k``.
         acquisition: ``"ucb"`` (the paper's, default) or ``"logei"``.
+        surrogate: ``"gp"`` (SingleTaskGP with BoTorch's default priors) or ``"saas-map"`` (the
+            MAP fit of the sparse axis-aligned subspace prior, for many input dimensions).
 
     Example:
         >>> bo = LatentBO(gplvm, kappa=1.0)
@@ -46,7 +49,7 @@ class LatentBO:
     """
 
     def __init__(self, gplvm, kappa: float = 1.0, num_restarts: int = 8, raw_samples: int = 256, seed: int = 0,
-                 acquisition: str = "ucb"):
+                 acquisition: str = "ucb", surrogate: str = "gp"):
         bounds = gplvm if torch.is_tensor(gplvm) else gplvm.bounds
         bounds = as_tensor(bounds, "bounds", ndim=2)
         if bounds.shape[0] != 2 or not (bounds[1] >= bounds[0]).all():
@@ -62,6 +65,7 @@ class LatentBO:
         self.raw_samples = check_positive_int(raw_samples, "raw_samples")
         self.seed = int(seed)
         self.acquisition = check_choice(acquisition, "acquisition", ACQUISITIONS)
+        self.surrogate = check_choice(surrogate, "surrogate", SURROGATES)
         q = self.bounds.shape[1]
         self.train_X = torch.empty(0, q, dtype=DTYPE)
         self.train_R = torch.empty(0, dtype=DTYPE)
@@ -83,16 +87,16 @@ class LatentBO:
         """Fit the surrogate GP to all observations (type-II ML, ``fit_gpytorch_mll``)."""
         if self.train_X.shape[0] < 2:
             raise ValueError(f"the surrogate needs at least 2 observations, got {self.train_X.shape[0]}")
-        model = SingleTaskGP(
-            self.train_X,
-            self.train_R.unsqueeze(-1),
-            input_transform=Normalize(self.bounds.shape[1], bounds=self.bounds),
-            outcome_transform=Standardize(1),
-        )
+        transforms = {"input_transform": Normalize(self.bounds.shape[1], bounds=self.bounds),
+                      "outcome_transform": Standardize(1)}
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*not standardized.*")
             warnings.filterwarnings("ignore", message=".*constant.*")
-            fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
+            if self.surrogate == "saas-map":
+                model = get_fitted_map_saas_model(self.train_X, self.train_R.unsqueeze(-1), **transforms)
+            else:
+                model = SingleTaskGP(self.train_X, self.train_R.unsqueeze(-1), **transforms)
+                fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
         self.model = model
         return model
 
@@ -127,13 +131,15 @@ class LatentBO:
         """Settings and observations; :meth:`from_state` rebuilds an identical optimiser."""
         return {"bounds": self.bounds, "kappa": self.kappa, "num_restarts": self.num_restarts,
                 "raw_samples": self.raw_samples, "seed": self.seed, "acquisition": self.acquisition,
+                "surrogate": self.surrogate,
                 "train_X": self.train_X, "train_R": self.train_R}
 
     @classmethod
     def from_state(cls, state: dict) -> "LatentBO":
         """The optimiser saved by :meth:`state` (the surrogate is refitted on first use)."""
         bo = cls(state["bounds"], kappa=state["kappa"], num_restarts=state["num_restarts"],
-                 raw_samples=state["raw_samples"], seed=state["seed"], acquisition=state["acquisition"])
+                 raw_samples=state["raw_samples"], seed=state["seed"], acquisition=state["acquisition"],
+                 surrogate=state["surrogate"])
         bo.bounds = state["bounds"]
         if state["train_X"].shape[0]:
             bo.observe(state["train_X"], state["train_R"])

@@ -1,8 +1,9 @@
 """Bayesian optimisation on all D ProMP weights, without a latent space.
 
-BoTorch's ``SingleTaskGP`` with its default dimension-scaled lengthscale prior (which keeps plain
+Default: BoTorch's ``SingleTaskGP`` with its dimension-scaled lengthscale prior (which keeps plain
 GP-BO competitive in tens of dimensions) and log expected improvement, on the box spanned by the
-demonstrations' weights, seeded like the latent methods with ``n_seed`` demonstrations.
+demonstrations' weights, seeded like the latent methods with ``n_seed`` demonstrations. The MAP
+SAAS surrogate and UCB are options (BENCHMARKS.md compares them).
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ from ..task import Task
 
 
 def run_bo_full(task: Task, demos, n_iterations: int, n_seed: int = 10, seed: int = 0, n_basis: int = 11,
-                acquisition: str = "logei", kappa: float = 1.0, callback: Callback | None = None,
-                progress: bool = True) -> History:
+                acquisition: str = "logei", surrogate: str = "gp", kappa: float = 1.0,
+                callback: Callback | None = None, progress: bool = True) -> History:
     """``n_seed`` demos executed as they are, then ``n_iterations`` BO rollouts in weight space."""
     n_iterations = check_positive_int(n_iterations, "n_iterations", minimum=0)
     with torch_threads(), seeded(seed):
@@ -28,7 +29,8 @@ def run_bo_full(task: Task, demos, n_iterations: int, n_seed: int = 10, seed: in
         history = History(data.rewards)
         execute = RolloutRecorder(task, data.promp, data.n_steps, history, n_seed + n_iterations, callback, progress)
         box = torch.stack([data.weights.min(0).values, data.weights.max(0).values])
-        bo = LatentBO(box, kappa=kappa, seed=seed, acquisition=acquisition, num_restarts=4, raw_samples=512)
+        bo = LatentBO(box, kappa=kappa, seed=seed, acquisition=acquisition, surrogate=surrogate, num_restarts=4,
+                      raw_samples=512)
 
         def step(w: torch.Tensor, phase: str) -> None:
             bo.observe(w.unsqueeze(0), torch.tensor([execute(w, w, phase).reward]))

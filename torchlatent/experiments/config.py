@@ -41,6 +41,8 @@ DEFAULTS: dict = {
         "reps_batch": 10,
         "cmaes_sigma": 1.0,
         "cmaes_popsize": 0,  # 0: pycma's default
+        "bo_full_surrogate": "gp",  # gp | saas-map
+        "bo_full_acquisition": "logei",  # logei | ucb
     },
     "output": {"dir": "runs/feeding", "plots": True},
     "sweep": {"methods": ["mi-gplvm"], "seeds": [0], "workers": 2, "reps_epsilons": [0.25, 1.0]},
@@ -56,6 +58,8 @@ CHOICES = {
     "method.name": METHODS,
     "method.mi_estimator": ("binned", "knn"),
     "method.mi_correction": ("permutation", "miller-madow", "none"),
+    "method.bo_full_surrogate": ("gp", "saas-map"),
+    "method.bo_full_acquisition": ("logei", "ucb"),
 }
 
 

@@ -92,7 +92,8 @@ def run_method(config: dict, task, demos, callback=None, progress: bool = False)
     if m["name"] == "cmaes":
         return run_cmaes(task, demos, m["n_seed"] + budget, sigma=m["cmaes_sigma"], popsize=m["cmaes_popsize"],
                          **common)
-    return run_bo_full(task, demos, budget, n_seed=m["n_seed"], kappa=m["kappa"], **common)
+    return run_bo_full(task, demos, budget, n_seed=m["n_seed"], kappa=m["kappa"], surrogate=m["bo_full_surrogate"],
+                       acquisition=m["bo_full_acquisition"], **common)
 
 
 def summarise(config: dict, history: History, wall_time: float) -> dict:
