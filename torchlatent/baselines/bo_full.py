@@ -1,9 +1,10 @@
 """Bayesian optimisation on all D ProMP weights, without a latent space.
 
 Default: BoTorch's ``SingleTaskGP`` with its dimension-scaled lengthscale prior (which keeps plain
-GP-BO competitive in tens of dimensions) and log expected improvement, on the box spanned by the
-demonstrations' weights, seeded like the latent methods with ``n_seed`` demonstrations. The MAP
-SAAS surrogate and UCB are options (BENCHMARKS.md compares them).
+GP-BO competitive in tens of dimensions) and the latent method's UCB, on the box spanned by the
+demonstrations' weights, seeded like the latent methods with ``n_seed`` demonstrations: the same
+optimiser, only the search space differs. Log expected improvement and the MAP SAAS surrogate
+are options; on the feeding task both did worse (BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from ..task import Task
 
 
 def run_bo_full(task: Task, demos, n_iterations: int, n_seed: int = 10, seed: int = 0, n_basis: int = 11,
-                acquisition: str = "logei", surrogate: str = "gp", kappa: float = 1.0,
+                acquisition: str = "ucb", surrogate: str = "gp", kappa: float = 1.0,
                 callback: Callback | None = None, progress: bool = True) -> History:
     """``n_seed`` demos executed as they are, then ``n_iterations`` BO rollouts in weight space."""
     n_iterations = check_positive_int(n_iterations, "n_iterations", minimum=0)

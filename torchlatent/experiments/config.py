@@ -42,7 +42,7 @@ DEFAULTS: dict = {
         "cmaes_sigma": 1.0,
         "cmaes_popsize": 0,  # 0: pycma's default
         "bo_full_surrogate": "gp",  # gp | saas-map
-        "bo_full_acquisition": "logei",  # logei | ucb
+        "bo_full_acquisition": "ucb",  # ucb (with method.kappa) | logei
     },
     "output": {"dir": "runs/feeding", "plots": True},
     "sweep": {"methods": ["mi-gplvm"], "seeds": [0], "workers": 2, "reps_epsilons": [0.25, 1.0]},
@@ -59,7 +59,7 @@ CHOICES = {
     "method.mi_estimator": ("binned", "knn"),
     "method.mi_correction": ("permutation", "miller-madow", "none"),
     "method.bo_full_surrogate": ("gp", "saas-map"),
-    "method.bo_full_acquisition": ("logei", "ucb"),
+    "method.bo_full_acquisition": ("ucb", "logei"),
 }
 
 
