@@ -27,6 +27,8 @@ def test_history_contents(small_run):
     record = history.records[0]
     assert record.latent.shape == (2,) and record.weights.shape == (33,) and record.executed.shape == (60, 3)
     assert record.commanded.shape == (60, 3)
+    assert history.rewards.tolist() == [r.reward for r in history.records]
+    assert history.best().reward == max(history.rewards.tolist())
     rows = history.to_records()
     assert {"rollout", "phase", "reward", "distance_m"} <= rows[0].keys()
     times = [r.wall_time for r in history.records]
