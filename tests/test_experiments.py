@@ -34,6 +34,11 @@ def test_overrides_are_applied_and_typed():
         (["budget=0"], "'budget' must be >= 1"),
         (["seed"], "key=value"),
         (["task=1"], "'task' is a section"),
+        (["method.mi_floor=2"], "'method.mi_floor' must lie in"),
+        (["sweep.seeds=[a,b]"], "'sweep.seeds' must list"),
+        (["sweep.reps_epsilons=[0]"], "'sweep.reps_epsilons'"),
+        (["sweep.workers=0"], "'sweep.workers'"),
+        (["sweep.methods=[ppo]"], "'sweep.methods' has unknown method"),
     ],
 )
 def test_bad_overrides(overrides, match):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import torch
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -11,13 +11,11 @@ from torchlatent import MIGPLVM, ProMP, mutual_information
 from torchlatent.experiments.config import ConfigError, load_config
 from torchlatent.io import load_demonstrations
 
-FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, width=64)
 shapes = st.tuples(st.integers(0, 8), st.integers(0, 12), st.integers(0, 4))
 
 
-@FUZZ
 @given(arrays(np.float64, shapes, elements=floats))
 def test_promp_fit(demos):
     try:
@@ -27,7 +25,6 @@ def test_promp_fit(demos):
     assert torch.isfinite(W).all()
 
 
-@FUZZ
 @given(st.integers(4, 30).flatmap(lambda n: st.tuples(arrays(np.float64, (n, 3), elements=floats),
                                                       arrays(np.float64, (n,), elements=floats))))
 def test_mutual_information(data):
@@ -40,7 +37,6 @@ def test_mutual_information(data):
         assert torch.isfinite(mi).all() and (mi >= 0).all()
 
 
-@FUZZ
 @given(st.integers(3, 14).flatmap(lambda n: st.tuples(arrays(np.float64, (n, 5), elements=finite),
                                                       arrays(np.float64, (n,), elements=finite, unique=True))),
        st.sampled_from(["sqrt", "linear", "none"]))
@@ -60,7 +56,6 @@ values = st.one_of(st.integers(-5, 100), st.floats(allow_nan=True), st.text(max_
                    st.lists(st.floats(-1, 1), max_size=4))
 
 
-@FUZZ
 @given(st.lists(st.tuples(keys, values), max_size=4))
 def test_config_overrides(pairs):
     overrides = [f"{k}={v!r}" if isinstance(v, str) else f"{k}={v}" for k, v in pairs]
@@ -71,7 +66,6 @@ def test_config_overrides(pairs):
     assert config["method"]["name"] in ("mi-gplvm", "gplvm", "reps", "cmaes", "bo-full")
 
 
-@FUZZ
 @given(arrays(np.float64, shapes, elements=floats))
 def test_loading_arrays(tmp_path, array):
     path = tmp_path / "d.npy"

@@ -43,6 +43,8 @@ def _check_demo(values: np.ndarray, times: np.ndarray | None, where: str) -> Non
         raise ValueError(f"{where}: a demo must be a (T, r) table, got shape {values.shape}")
     if values.shape[0] < 2:
         raise ValueError(f"{where}: a demo needs at least 2 samples, got {values.shape[0]}")
+    if values.shape[1] == 0:
+        raise ValueError(f"{where}: a demo needs at least one DoF column")
     if not np.isfinite(values).all():
         raise ValueError(f"{where}: contains NaN or inf")
     if times is not None:

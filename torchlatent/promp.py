@@ -98,12 +98,16 @@ class ProMP:
         """Per-demo ridge least squares: weights (N, D) and stacked residuals (sum T_n, r)."""
         demos = _as_demo_list(trajectories, "trajectories")
         weights, residuals = [], []
-        for demo in demos:
+        for i, demo in enumerate(demos):
             phi = self.basis(demo.shape[0])
             gram = phi.T @ phi + self.ridge * torch.eye(self.n_basis, dtype=DTYPE)
-            coeffs = torch.cholesky_solve(phi.T @ demo, torch.linalg.cholesky(gram))  # (n_basis, r)
+            scale = demo.abs().max().clamp_min(1e-300)  # solve on unit scale: no overflow in phi^T z
+            coeffs = torch.cholesky_solve(phi.T @ (demo / scale), torch.linalg.cholesky(gram)) * scale
+            resid = demo - phi @ coeffs
+            if not (torch.isfinite(coeffs).all() and torch.isfinite(resid).all()):
+                raise ValueError(f"trajectories[{i}] has values too large to fit (float64 overflow)")
             weights.append(coeffs.T.reshape(-1))
-            residuals.append(demo - phi @ coeffs)
+            residuals.append(resid)
         return torch.stack(weights), torch.cat(residuals)
 
     def trajectory(self, weights, n_steps: int) -> torch.Tensor:
@@ -186,6 +190,8 @@ def _as_demo_list(trajectories, name: str) -> list[torch.Tensor]:
     if not demos:
         raise ValueError(f"{name} is empty")
     n_dof = demos[0].shape[1]
+    if n_dof == 0:
+        raise ValueError(f"{name} must have at least one DoF (last dimension is 0)")
     for i, demo in enumerate(demos):
         if demo.shape[1] != n_dof:
             raise ValueError(f"{name}[{i}] has {demo.shape[1]} DoF, expected {n_dof} like {name}[0]")

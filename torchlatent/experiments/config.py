@@ -179,9 +179,18 @@ def validate(config: dict) -> None:
         raise ConfigError("config key 'reprojection.train_fraction' must lie in (0, 1)")
     if config["method"]["reps_epsilon"] <= 0:
         raise ConfigError("config key 'method.reps_epsilon' must be > 0")
-    for method in config["sweep"]["methods"]:
+    if not 0 <= config["method"]["mi_floor"] <= 1:
+        raise ConfigError(f"config key 'method.mi_floor' must lie in [0, 1], got {config['method']['mi_floor']}")
+    sweep = config["sweep"]
+    for method in sweep["methods"]:
         if method not in METHODS:
             raise ConfigError(f"config key 'sweep.methods' has unknown method {method!r}; choose from {list(METHODS)}")
+    if not sweep["seeds"] or not all(isinstance(s, int) and not isinstance(s, bool) for s in sweep["seeds"]):
+        raise ConfigError(f"config key 'sweep.seeds' must list integers, got {sweep['seeds']!r}")
+    if not all(isinstance(e, (int, float)) and not isinstance(e, bool) and e > 0 for e in sweep["reps_epsilons"]):
+        raise ConfigError(f"config key 'sweep.reps_epsilons' must hold positive numbers, got {sweep['reps_epsilons']!r}")
+    if sweep["workers"] < 1:
+        raise ConfigError(f"config key 'sweep.workers' must be >= 1, got {sweep['workers']}")
 
 
 def get_key(config: dict, dotted: str):
