@@ -188,7 +188,7 @@ def validate(config: dict) -> None:
     if not sweep["seeds"] or not all(isinstance(s, int) and not isinstance(s, bool) for s in sweep["seeds"]):
         raise ConfigError(f"config key 'sweep.seeds' must list integers, got {sweep['seeds']!r}")
     if not all(isinstance(e, (int, float)) and not isinstance(e, bool) and e > 0 for e in sweep["reps_epsilons"]):
-        raise ConfigError(f"config key 'sweep.reps_epsilons' must hold positive numbers, got {sweep['reps_epsilons']!r}")
+        raise ConfigError(f"config key 'sweep.reps_epsilons' must hold positive numbers, got {sweep['reps_epsilons']}")
     if sweep["workers"] < 1:
         raise ConfigError(f"config key 'sweep.workers' must be >= 1, got {sweep['workers']}")
 
