@@ -180,3 +180,10 @@ def test_render_command(tmp_path, capsys):
         pytest.skip(err)
     assert code == 0 and out.stat().st_size > 0
     assert main(["render", str(tmp_path / "gplvm"), "--out", str(tmp_path / "x.gif")]) == 2
+
+
+def test_free_form_options():
+    config = load_config("experiments/configs/custom_task.yaml", ["task.options.speed=2"])
+    assert config["task"]["options"] == {"target": [0.5, 0.0, 0.0], "speed": 2}
+    config = load_config("experiments/configs/custom_task.yaml", ["task.options={speed: 2}"])
+    assert config["task"]["options"] == {"speed": 2}

@@ -9,6 +9,7 @@ from torchlatent.cli import main
 from torchlatent.experiments.config import load_config
 from torchlatent.experiments.records import read_history_csv
 from torchlatent.experiments.runner import run_experiment, suggest_next
+from torchlatent.io import save_demonstrations
 from torchlatent.tasks import FeedingTask, InteractiveTask, PointReachTask
 
 CUSTOM = "experiments/configs/custom_task.yaml"
@@ -179,3 +180,25 @@ def test_joint_space_feeding():
     history = run_latent_bo(task, demos[:12], 1, latent_dim=2, n_seed=3, progress=False)
     assert history.records[0].weights.shape == (77,)
 
+
+
+def test_interactive_run_asks_each_demo_reward_once_also_across_resume(tmp_path, monkeypatch):
+    reach = PointReachTask()
+    save_demonstrations(tmp_path / "demos.npz", reach.demonstrations(8, n_steps=30))
+    asked = []
+
+    def answer(prompt):
+        asked.append(prompt)
+        return str(-0.01 / len(asked))
+
+    monkeypatch.setattr("builtins.input", answer)
+    monkeypatch.setattr("sys.stdout", io.StringIO())
+    overrides = ["task.name=custom", "task.target=torchlatent.tasks:InteractiveTask",
+                 f"task.options={{directory: {tmp_path / 'rollouts'}}}", f"task.demos={tmp_path / 'demos.npz'}",
+                 "task.n_demos=8", "method.latent_dim=2", "method.n_seed=3", "budget=2", "output.plots=false",
+                 f"output.dir={tmp_path / 'run'}"]
+    run_experiment(load_config(CUSTOM, overrides), progress=False)
+    assert len(asked) == 8 + 5  # each demo once, then every rollout
+    run_experiment(load_config(CUSTOM, overrides), resume=True, progress=False)
+    assert len(asked) == 8 + 5  # a finished run, resumed: nothing asked again
+    assert suggest_next(tmp_path / "run") is None and len(asked) == 13

@@ -116,6 +116,29 @@ class FailureGuard(_Wrapper):
         return rollout
 
 
+class KnownRewards(_Wrapper):
+    """Answers ``reward`` of known trajectories (the demonstrations) from a table.
+
+    Rewards a person had to measure are asked for once: a resumed run, or a second pass over the
+    demos, gets the recorded values.
+
+    Args:
+        trajectories: the known trajectories (N, T, r) or a sequence of (T_n, r).
+        rewards: (N,) their rewards.
+    """
+
+    def __init__(self, task: Task, trajectories, rewards):
+        super().__init__(task)
+        self.known = [(torch.as_tensor(t, dtype=torch.float64), float(r)) for t, r in zip(trajectories, rewards)]
+
+    def reward(self, trajectory) -> float:
+        trajectory = torch.as_tensor(trajectory, dtype=torch.float64)
+        for known, reward in self.known:
+            if known.shape == trajectory.shape and torch.equal(known, trajectory):
+                return reward
+        return self.task.reward(trajectory)
+
+
 class ProbeTask(_Wrapper):
     """Raises :class:`NextRollout` instead of executing: what would the run do next?"""
 

@@ -120,8 +120,8 @@ def _assign(node: dict, default: dict, prefix: str, key: str, value) -> None:
     if isinstance(default[key], dict):
         if not isinstance(value, dict):
             raise ConfigError(f"config key {prefix + key!r} is a section; set its keys instead")
-        if prefix + key in FREE_FORM:
-            node[key] = {**node[key], **value}
+        if prefix + key in FREE_FORM:  # a whole mapping replaces; "task.options.k=v" sets one entry
+            node[key] = dict(value)
         else:
             _merge(node[key], value, prefix + key + ".")
     else:

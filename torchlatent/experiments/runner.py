@@ -17,11 +17,12 @@ from ..io import load_demonstrations
 from ..loop import run_latent_bo
 from ..objects import import_object
 from ..tasks import FeedingTask, PointReachTask
-from ..wrappers import FailureGuard, NextRollout, ProbeTask, ReplayTask
+from ..wrappers import FailureGuard, KnownRewards, NextRollout, ProbeTask, ReplayTask
 from .config import ConfigError, dump_config, load_config
 from .records import RunRecords
 
-RUN_FILES = ("config.yaml", "history.csv", "rollouts.jsonl", "summary.json", "history.json", "model.pt")
+RUN_FILES = ("config.yaml", "history.csv", "rollouts.jsonl", "summary.json", "history.json", "model.pt",
+             "demo_rewards.json")
 LATENT_METHODS = ("mi-gplvm", "gplvm")
 
 
@@ -55,6 +56,19 @@ def load_demos(config: dict, task) -> torch.Tensor:
     if demos.shape[0] < n:
         raise ConfigError(f"config key 'task.n_demos' = {n} but {source} holds only {demos.shape[0]} demos")
     return demos[:n].to(torch.float64)
+
+
+def demo_rewards(out: Path, task, demos: torch.Tensor) -> torch.Tensor:
+    """Rewards of the demos: read from ``out/demo_rewards.json`` if a run there recorded them,
+    else computed by ``task.reward`` (once) and recorded."""
+    path = Path(out) / "demo_rewards.json"
+    if path.is_file():
+        rewards = json.loads(path.read_text())
+        if len(rewards) == len(demos):
+            return torch.tensor(rewards, dtype=torch.float64)
+    rewards = torch.tensor([float(task.reward(d)) for d in demos], dtype=torch.float64)
+    path.write_text(json.dumps(rewards.tolist()))
+    return rewards
 
 
 def prepare_directory(config: dict, resume: bool, overwrite: bool) -> Path:
@@ -137,10 +151,11 @@ def run_experiment(config: dict, resume: bool = False, overwrite: bool = False, 
     entries = records.read()
     task = make_task(config)
     demos = load_demos(config, task)
-    demo_rewards = torch.tensor([float(task.reward(d)) for d in demos], dtype=torch.float64)
+    rewards = demo_rewards(out, task, demos)
     distance = getattr(task, "distance", lambda d: "")
-    records.start(demo_rewards, [distance(d) for d in demos], entries)
-    guarded = FailureGuard(ReplayTask(task, records.as_replay(entries)), config["task"]["on_failure"])
+    records.start(rewards, [distance(d) for d in demos], entries)
+    replay = ReplayTask(KnownRewards(task, demos, rewards), records.as_replay(entries))
+    guarded = FailureGuard(replay, config["task"]["on_failure"])
 
     def write(record, history) -> None:
         if record.rollout >= len(entries):
@@ -193,7 +208,8 @@ def suggest_next(run_dir) -> torch.Tensor | None:
     task = make_task(config)
     demos = load_demos(config, task)
     entries = RunRecords(run_dir, config["method"]["name"], config["seed"]).read()
-    probe = FailureGuard(ReplayTask(ProbeTask(task), RunRecords.as_replay(entries)), config["task"]["on_failure"])
+    known = KnownRewards(ProbeTask(task), demos, demo_rewards(run_dir, task, demos))
+    probe = FailureGuard(ReplayTask(known, RunRecords.as_replay(entries)), config["task"]["on_failure"])
     try:
         run_method(config, probe, demos)
     except NextRollout as request:

@@ -32,17 +32,19 @@ class InteractiveTask:
         dof_names: column names of the trajectory files (default q0, q1, ...).
         wait_for_files: read rewards from files instead of the prompt.
         poll_seconds: how often to look for a reward file.
-        input_fn, output: the prompt's input function and output stream.
+        input_fn, output: the prompt's input function (default ``input``) and output stream
+            (default ``sys.stdout``).
     """
 
     def __init__(self, directory="rollouts", reward: Callable | str | None = None, dof_names=None,
-                 wait_for_files: bool = False, poll_seconds: float = 0.5, input_fn=input, output=None):
+                 wait_for_files: bool = False, poll_seconds: float = 0.5, input_fn=None, output=None):
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.reward_fn = import_object(reward, "reward") if isinstance(reward, str) else reward
         self.dof_names = list(dof_names) if dof_names else None
         self.wait_for_files, self.poll_seconds = wait_for_files, float(poll_seconds)
-        self.input_fn, self.output = input_fn, output or sys.stdout
+        self.input_fn = input_fn or (lambda prompt: input(prompt))  # looked up when asked
+        self.output = output or sys.stdout
         self.n_rollouts = 0
         self.n_demos = 0
 
