@@ -11,6 +11,7 @@ from torchlatent.experiments.records import read_history_csv
 from torchlatent.experiments.runner import run_experiment, suggest_next
 from torchlatent.io import save_demonstrations
 from torchlatent.tasks import FeedingTask, InteractiveTask, PointReachTask
+from torchlatent.wrappers import StopRun
 
 CUSTOM = "experiments/configs/custom_task.yaml"
 
@@ -146,7 +147,7 @@ def test_interactive_executor_with_scripted_input(tmp_path):
     assert (tmp_path / "rollout_000.csv").read_text().startswith("phase,x,y,z")
     assert "not a finite number" in shown.getvalue()
     assert task.reward(trajectory) == -1.0
-    with pytest.raises(RuntimeError, match="no reward"):
+    with pytest.raises(StopRun, match="no reward"):
         InteractiveTask(tmp_path, input_fn=lambda p: (_ for _ in ()).throw(EOFError())).rollout(trajectory)
 
 
@@ -202,3 +203,35 @@ def test_interactive_run_asks_each_demo_reward_once_also_across_resume(tmp_path,
     run_experiment(load_config(CUSTOM, overrides), resume=True, progress=False)
     assert len(asked) == 8 + 5  # a finished run, resumed: nothing asked again
     assert suggest_next(tmp_path / "run") is None and len(asked) == 13
+
+
+def test_interactive_run_stopped_at_the_prompt_resumes_with_the_right_files(tmp_path, monkeypatch, capsys):
+    reach = PointReachTask()
+    save_demonstrations(tmp_path / "demos.npz", reach.demonstrations(8, n_steps=30))
+    answers = [str(-0.01 * (k + 1)) for k in range(10)]  # 8 demos + 2 rollouts, then stdin closes
+    asked = []
+
+    def answer(prompt):
+        asked.append(prompt)
+        if not answers:
+            raise EOFError
+        return answers.pop(0)
+
+    monkeypatch.setattr("builtins.input", answer)
+    args = ["run", CUSTOM, "task.target=torchlatent.tasks:InteractiveTask",
+            f"task.options={{directory: {tmp_path / 'rollouts'}}}", f"task.demos={tmp_path / 'demos.npz'}",
+            "task.n_demos=8", "method.latent_dim=2", "method.n_seed=3", "budget=2", "output.plots=false",
+            f"output.dir={tmp_path / 'run'}", "--quiet"]
+    assert main(args) == 1
+    assert "stopped: no reward" in capsys.readouterr().err
+    assert len((tmp_path / "run" / "rollouts.jsonl").read_text().splitlines()) == 2
+    first_files = {p.name: p.read_text() for p in (tmp_path / "rollouts").glob("*.csv")}
+    assert sorted(first_files) == ["rollout_000.csv", "rollout_001.csv", "rollout_002.csv"]
+    answers.extend(["-0.003", "-0.002", "-0.001"])
+    assert main(args + ["--resume"]) == 0
+    files = sorted(p.name for p in (tmp_path / "rollouts").glob("*.csv"))
+    assert files == [f"rollout_{k:03d}.csv" for k in range(5)]
+    assert (tmp_path / "rollouts" / "rollout_000.csv").read_text() == first_files["rollout_000.csv"]
+    assert (tmp_path / "rollouts" / "rollout_002.csv").read_text() == first_files["rollout_002.csv"]
+    rewards = [json.loads(line)["reward"] for line in (tmp_path / "run" / "rollouts.jsonl").read_text().splitlines()]
+    assert rewards == [-0.09, -0.1, -0.003, -0.002, -0.001]

@@ -37,11 +37,16 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .wrappers import StopRun
+
     args = _parser().parse_args(argv)
     if os.getcwd() not in sys.path:  # user tasks named "module:Class" live next to the config
         sys.path.insert(0, os.getcwd())
     try:
         return _dispatch(args)
+    except StopRun as err:
+        print(f"torchlatent: stopped: {err}", file=sys.stderr)
+        return 1
     except (ValueError, FileNotFoundError, RuntimeError) as err:
         print(f"torchlatent: error: {err}", file=sys.stderr)
         return 2

@@ -19,6 +19,11 @@ class ReplayMismatchError(ValueError):
     """A resumed run asked for a different trajectory than the one recorded."""
 
 
+class StopRun(RuntimeError):
+    """Raised by a task to end the run (not to record a failed rollout), e.g. when nobody is left
+    to answer; everything executed so far is kept and the run can be resumed."""
+
+
 class NextRollout(Exception):
     """Raised by :class:`ProbeTask` with the trajectory a run wants to execute next."""
 
@@ -44,6 +49,8 @@ class ReplayTask(_Wrapper):
     Re-running a method against a ``ReplayTask`` makes exactly the requests of the interrupted
     run: those already executed are answered from ``recorded`` (each commanded trajectory is
     checked against the recorded one) and the run goes on from the first rollout never executed.
+    A task that keeps per-rollout state can follow along by defining
+    ``on_replay(trajectory, rollout)``, called for every replayed rollout.
 
     Args:
         task: the real task.
@@ -68,6 +75,9 @@ class ReplayTask(_Wrapper):
                 "(was the config or the code changed?)"
             )
         self.n_replayed += 1
+        on_replay = getattr(self.task, "on_replay", None)
+        if on_replay is not None:
+            on_replay(trajectory, rollout)
         return rollout
 
     @property
@@ -82,7 +92,7 @@ class FailureGuard(_Wrapper):
     A failed rollout gets the worst reward seen so far (demonstrations included), so that the
     search moves away from it, its commanded trajectory as ``executed``, and
     ``info = {"failed": True, "error": "<type>: <message>"}``; a RuntimeWarning says so.
-    With ``on_failure="stop"`` the exception propagates instead.
+    With ``on_failure="stop"`` the exception propagates instead, as :class:`StopRun` always does.
     """
 
     def __init__(self, task: Task, on_failure: str = "penalise"):
@@ -102,7 +112,7 @@ class FailureGuard(_Wrapper):
     def rollout(self, trajectory) -> Rollout:
         try:
             rollout = self.task.rollout(trajectory)
-        except (ReplayMismatchError, NextRollout):
+        except (ReplayMismatchError, NextRollout, StopRun):
             raise
         except Exception as err:
             if self.on_failure == "stop" or self.worst is None:

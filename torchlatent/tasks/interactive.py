@@ -14,6 +14,7 @@ import torch
 from .._checks import DTYPE, as_tensor
 from ..objects import import_object
 from ..task import Rollout
+from ..wrappers import StopRun
 
 
 class InteractiveTask:
@@ -60,7 +61,7 @@ class InteractiveTask:
             try:
                 answer = self.input_fn("reward> ")
             except EOFError:
-                raise RuntimeError("no reward was given (input closed)") from None
+                raise StopRun("no reward was given (input closed); continue with --resume") from None
             try:
                 value = float(answer)
             except ValueError:
@@ -68,6 +69,10 @@ class InteractiveTask:
             if math.isfinite(value):
                 return value
             print(f"not a finite number: {answer!r}", file=self.output, flush=True)
+
+    def on_replay(self, trajectory, rollout) -> None:
+        """A resumed run replays a recorded rollout: keep the file numbering in step."""
+        self.n_rollouts += 1
 
     def reward(self, trajectory) -> float:
         """Reward of a recorded trajectory: ``reward`` if given, else asked for."""
