@@ -111,3 +111,20 @@ def test_constant_rewards_allowed_without_mi():
     W, _, _ = latent_data()
     gplvm = MIGPLVM(latent_dim=2, weighting="none").fit(W, torch.ones(40))
     assert gplvm.latent.shape == (40, 2)
+
+
+def test_log_likelihood_is_eq10_sum_of_column_gaussians():
+    """log p(Y | X) = sum_d log N(y_:,d | 0, K + s^2 I), checked against gpytorch's Gaussian."""
+    import gpytorch
+
+    W, R, _ = latent_data(n=15, d=6)
+    gplvm = MIGPLVM(latent_dim=2, max_iter=5).fit(W, R)
+    with torch.no_grad():
+        total = gplvm.log_posterior()
+        priors = gplvm.latent_prior.log_prob(gplvm.latent_param).sum()
+        for _, module, prior, closure, _ in gplvm.named_priors():
+            priors = priors + prior.log_prob(closure(module)).sum()
+        K = gplvm.covar_module(gplvm.latent_param).to_dense() + gplvm.likelihood.noise * torch.eye(15, dtype=W.dtype)
+        mvn = gpytorch.distributions.MultivariateNormal(torch.zeros(15, dtype=W.dtype), K)
+        expected = sum(mvn.log_prob(column) for column in gplvm.train_targets.T)
+    assert torch.allclose(total - priors, expected, rtol=1e-10)
