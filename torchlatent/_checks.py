@@ -33,6 +33,14 @@ def as_tensor(value, name: str, ndim: int | Sequence[int] | None = None) -> torc
     return tensor
 
 
+def as_trajectory(value, n_dof: int, name: str = "trajectory") -> torch.Tensor:
+    """A (T >= 2, n_dof) float64 trajectory, or ValueError naming ``name``."""
+    path = as_tensor(value, name, ndim=2)
+    if path.shape[1] != n_dof or path.shape[0] < 2:
+        raise ValueError(f"{name} must have shape (T >= 2, {n_dof}), got {tuple(path.shape)}")
+    return path
+
+
 def check_positive_int(value, name: str, minimum: int = 1) -> int:
     """Return ``value`` as an int, raising ValueError unless it is an integer >= ``minimum``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):

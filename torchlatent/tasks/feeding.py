@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .._checks import DTYPE, as_tensor, check_choice, check_positive_int
+from .._checks import DTYPE, as_tensor, as_trajectory, check_choice, check_positive_int
 from ..sim.execute import JointExecutor
 from ..sim.ik import UnreachableError, solve_ik
 from ..sim.kinematics import WamKinematics
@@ -81,15 +81,9 @@ class FeedingTask:
         bowl_body = self.model.body("bowl")
         self.model.body_pos[bowl_body.id] = self.bowl.numpy() - self.model.site("bowl_center").pos
 
-    def _check(self, trajectory, name: str = "trajectory") -> torch.Tensor:
-        path = as_tensor(trajectory, name, ndim=2)
-        if path.shape[1] != self.n_dof or path.shape[0] < 2:
-            raise ValueError(f"{name} must have shape (T >= 2, {self.n_dof}), got {tuple(path.shape)}")
-        return path
-
     def ee_path(self, trajectory) -> torch.Tensor:
         """The (T, 3) ee path of a trajectory (FK of a joint path, the path itself otherwise)."""
-        path = self._check(trajectory)
+        path = as_trajectory(trajectory, self.n_dof)
         return self.kinematics.position(path) if self.space == "joint" else path
 
     def reward(self, trajectory) -> float:
@@ -103,7 +97,7 @@ class FeedingTask:
     def joint_path(self, trajectory) -> torch.Tensor:
         """(T, 7) joint angles of a trajectory: IK of an ee path (the closest posture where out of
         reach), or a joint path clamped to the limits."""
-        path = self._check(trajectory)
+        path = as_trajectory(trajectory, self.n_dof)
         if self.space == "joint":
             return torch.clamp(path, self.limits[0], self.limits[1])
         return solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance).q
@@ -115,7 +109,7 @@ class FeedingTask:
         (``info["ik_error_m"]`` is the largest miss). A diverging simulation returns
         ``PENALTY_REWARD`` with a warning.
         """
-        path = self._check(trajectory)
+        path = as_trajectory(trajectory, self.n_dof)
         info = {}
         if self.space == "cartesian":
             ik = solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance)

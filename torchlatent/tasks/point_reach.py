@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import torch
 
-from .._checks import DTYPE, as_tensor, check_positive_int
+from .._checks import DTYPE, as_tensor, as_trajectory, check_positive_int
 from ..task import Rollout
 from .motion import smooth_bump, via_point_path
 
@@ -49,23 +49,17 @@ class PointReachTask:
         self.lag, self.sag, self.noise = float(lag), float(sag), float(noise)
         self._generator = torch.Generator().manual_seed(int(seed))
 
-    def _check(self, trajectory, name: str = "trajectory") -> torch.Tensor:
-        path = as_tensor(trajectory, name, ndim=2)
-        if path.shape[1] != 3 or path.shape[0] < 2:
-            raise ValueError(f"{name} must have shape (T >= 2, 3), got {tuple(path.shape)}")
-        return path
-
     def reward(self, trajectory) -> float:
         """Eq. 18 reward of a recorded (T, 3) path."""
-        return lowest_point_reward(self._check(trajectory), self.target)[0]
+        return lowest_point_reward(as_trajectory(trajectory, 3), self.target)[0]
 
     def distance(self, trajectory) -> float:
         """Distance of the path's lowest point to the target, metres."""
-        return lowest_point_reward(self._check(trajectory), self.target)[1]
+        return lowest_point_reward(as_trajectory(trajectory, 3), self.target)[1]
 
     def execute(self, trajectory) -> torch.Tensor:
         """The tracking-error model: (T, 3) commanded -> (T, 3) executed."""
-        path = self._check(trajectory)
+        path = as_trajectory(trajectory, 3)
         alpha = 1.0 / (1.0 + self.lag)
         executed = [path[0]]
         for point in path[1:]:
