@@ -107,3 +107,8 @@ def test_weights_leave_the_fit_untouched():
     assert torch.allclose(promp.weights(promp.trajectory(W, 30)), W, atol=1e-6)
     with pytest.raises(ValueError, match="fitted to 2"):
         promp.weights(torch.zeros(2, 30, 3))
+
+
+def test_overflowing_values_are_rejected():
+    with pytest.raises(ValueError, match=r"trajectories\[0\] has values too large"):
+        ProMP(n_basis=4).fit(torch.full((1, 20, 1), 1.5e308, dtype=torch.float64))

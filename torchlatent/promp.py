@@ -101,8 +101,7 @@ class ProMP:
         for i, demo in enumerate(demos):
             phi = self.basis(demo.shape[0])
             gram = phi.T @ phi + self.ridge * torch.eye(self.n_basis, dtype=DTYPE)
-            scale = demo.abs().max().clamp_min(1e-300)  # solve on unit scale: no overflow in phi^T z
-            coeffs = torch.cholesky_solve(phi.T @ (demo / scale), torch.linalg.cholesky(gram)) * scale
+            coeffs = torch.cholesky_solve(phi.T @ demo, torch.linalg.cholesky(gram))  # (n_basis, r)
             resid = demo - phi @ coeffs
             if not (torch.isfinite(coeffs).all() and torch.isfinite(resid).all()):
                 raise ValueError(f"trajectories[{i}] has values too large to fit (float64 overflow)")
