@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import torch
 
-from ._checks import as_tensor, check_positive_int
+from ._checks import check_positive_int
 from .bo import LatentBO
 from .gplvm import MIGPLVM
 from .history import History
-from .promp import ProMP, _as_demo_list
+from .promp import ProMP
 from .rollouts import Callback, DemoSet, RolloutRecorder
 from .runtime import seeded, torch_threads
 from .task import Task
@@ -47,15 +47,12 @@ def fit_latent_model(demos, rewards, latent_dim: int = 4, weighting: str = "sqrt
         rewards: (N,) their rewards.
         gplvm_options: further :class:`MIGPLVM` arguments (``mi_floor``, ``mi_options``, ...).
     """
-    demo_list = _as_demo_list(demos, "demos")
-    rewards = as_tensor(rewards, "rewards", ndim=1)
-    if rewards.shape[0] != len(demo_list):
-        raise ValueError(f"rewards has {rewards.shape[0]} entries for {len(demo_list)} demos")
-    promp = ProMP(n_basis=n_basis)
-    W = promp.fit(demo_list)
-    gplvm = MIGPLVM(latent_dim=latent_dim, weighting=weighting, **gplvm_options).fit(W, rewards)
-    n_steps = int(torch.tensor([d.shape[0] for d in demo_list]).median())
-    return LatentModel(promp, gplvm, W, n_steps)
+    return _fit(DemoSet(demos, rewards, n_basis), latent_dim, weighting, gplvm_options)
+
+
+def _fit(data: DemoSet, latent_dim: int, weighting: str, gplvm_options: dict) -> LatentModel:
+    gplvm = MIGPLVM(latent_dim=latent_dim, weighting=weighting, **gplvm_options).fit(data.weights, data.rewards)
+    return LatentModel(data.promp, gplvm, data.weights, data.n_steps)
 
 
 def run_latent_bo(
@@ -93,14 +90,12 @@ def run_latent_bo(
     """
     n_iterations = check_positive_int(n_iterations, "n_iterations", minimum=0)
     with torch_threads(), seeded(seed):
-        data = DemoSet(task, demos, n_basis)
+        data = DemoSet.from_task(task, demos, n_basis)
         seed_idx = data.seed_indices(n_seed, seed)
-        gplvm = MIGPLVM(latent_dim=latent_dim, weighting=weighting, **(gplvm_options or {}))
-        gplvm.fit(data.weights, data.rewards)
-        history = History(data.rewards, gplvm.mi, gplvm.latent)
+        model = _fit(data, latent_dim, weighting, gplvm_options or {})
+        gplvm = model.gplvm
         bo = LatentBO(gplvm, kappa=kappa, seed=seed, **(bo_options or {}))
-        history.model = LatentModel(data.promp, gplvm, data.weights, data.n_steps)
-        history.surrogate = bo
+        history = History(data.rewards, gplvm.mi, gplvm.latent, model=model, surrogate=bo)
         execute = RolloutRecorder(task, data.promp, data.n_steps, history, n_seed + n_iterations, callback, progress)
 
         def step(latent: torch.Tensor, phase: str) -> None:

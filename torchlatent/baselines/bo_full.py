@@ -25,7 +25,7 @@ def run_bo_full(task: Task, demos, n_iterations: int, n_seed: int = 10, seed: in
     """``n_seed`` demos executed as they are, then ``n_iterations`` BO rollouts in weight space."""
     n_iterations = check_positive_int(n_iterations, "n_iterations", minimum=0)
     with torch_threads(), seeded(seed):
-        data = DemoSet(task, demos, n_basis)
+        data = DemoSet.from_task(task, demos, n_basis)
         seed_idx = data.seed_indices(n_seed, seed)
         history = History(data.rewards)
         execute = RolloutRecorder(task, data.promp, data.n_steps, history, n_seed + n_iterations, callback, progress)

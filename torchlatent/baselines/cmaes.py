@@ -23,7 +23,7 @@ def run_cmaes(task: Task, demos, budget: int, sigma: float = 1.0, popsize: int =
     """
     budget = check_positive_int(budget, "budget")
     with torch_threads(), seeded(seed):
-        data = DemoSet(task, demos, n_basis)
+        data = DemoSet.from_task(task, demos, n_basis)
         history = History(data.rewards)
         execute = RolloutRecorder(task, data.promp, data.n_steps, history, budget, callback, progress)
         stds = data.weights.std(0).clamp_min(1e-6).numpy()

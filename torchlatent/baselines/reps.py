@@ -72,7 +72,7 @@ def run_reps(task: Task, demos, budget: int, epsilon: float = 0.25, batch: int =
     budget = check_positive_int(budget, "budget")
     batch = check_positive_int(batch, "batch", minimum=2)
     with torch_threads(), seeded(seed):
-        data = DemoSet(task, demos, n_basis)
+        data = DemoSet.from_task(task, demos, n_basis)
         history = History(data.rewards)
         execute = RolloutRecorder(task, data.promp, data.n_steps, history, budget, callback, progress)
         D = data.weights.shape[1]
