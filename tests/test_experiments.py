@@ -187,3 +187,21 @@ def test_free_form_options():
     assert config["task"]["options"] == {"target": [0.5, 0.0, 0.0], "speed": 2}
     config = load_config("experiments/configs/custom_task.yaml", ["task.options={speed: 2}"])
     assert config["task"]["options"] == {"speed": 2}
+
+
+def test_sweep_report(tmp_path):
+    from torchlatent.experiments.curves import report_sweep
+    from torchlatent.experiments.sweep import sweep_runs
+
+    base = tiny(tmp_path, "mi-gplvm", **{"output.dir": tmp_path / "sweep", "output.plots": "false",
+                                         "sweep.methods": "[mi-gplvm, reps]", "sweep.seeds": "[0, 1]",
+                                         "sweep.reps_epsilons": "[0.5]"})
+    runs = sweep_runs(base)
+    assert [label for label, _ in runs] == ["mi-gplvm", "mi-gplvm", "reps-eps0.5", "reps-eps0.5"]
+    summaries = [run_experiment(config, progress=False) for _, config in runs]
+    table = report_sweep(tmp_path / "sweep").splitlines()
+    assert [row.split("|")[1].strip() for row in table[2:]] == ["mi-gplvm", "reps-eps0.5"]
+    reached = sum(s["rollouts_to_1cm"] is not None for s in summaries[:2])
+    assert f"({reached}/2 runs got there)" in table[2]
+    assert (tmp_path / "sweep" / "learning_curves.png").stat().st_size > 0
+    assert (tmp_path / "sweep" / "results.md").read_text().strip() == "\n".join(table)

@@ -72,13 +72,10 @@ def plot_curves(groups: dict[str, list[Path]], path: Path) -> None:
     fig, axes = plt.subplots(len(groups), 1, figsize=(8, 2.4 * len(groups)), sharex=True, sharey=True,
                              squeeze=False)
     for ax, (label, runs) in zip(axes[:, 0], groups.items()):
-        curves = []
-        for run in runs:
-            rows = read_history_csv(run / "history.csv")
-            curves.append([r["score"] for r in rows])
-        length = min(len(c) for c in curves)
-        scores = np.array([c[:length] for c in curves])
-        n_demo = sum(r["phase"] == "demo" for r in read_history_csv(runs[0] / "history.csv"))
+        histories = [read_history_csv(run / "history.csv") for run in runs]
+        length = min(len(rows) for rows in histories)
+        scores = np.array([[r["score"] for r in rows[:length]] for rows in histories])
+        n_demo = sum(r["phase"] == "demo" for r in histories[0])
         x = np.arange(length)
         q1, med, q3 = np.percentile(scores, [25, 50, 75], axis=0)
         ax.fill_between(x[n_demo:], q1[n_demo:], q3[n_demo:], color="tab:blue", alpha=0.3, lw=0)
