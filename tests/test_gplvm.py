@@ -128,3 +128,16 @@ def test_log_likelihood_is_eq10_sum_of_column_gaussians():
         mvn = gpytorch.distributions.MultivariateNormal(torch.zeros(15, dtype=W.dtype), K)
         expected = sum(mvn.log_prob(column) for column in gplvm.train_targets.T)
     assert torch.allclose(total - priors, expected, rtol=1e-10)
+
+
+def test_project_places_training_data_where_the_fit_did():
+    W, R, _ = latent_data(n=40, d=12, q=2, noise=0.005, seed=5)
+    gplvm = MIGPLVM(latent_dim=2).fit(W, R)
+    projected = gplvm.project(W[:10])
+    assert projected.shape == (10, 2) and torch.isfinite(projected).all()
+    train_error = (gplvm.reprojection()[:10] - W[:10]).norm(dim=1)
+    projected_error = (gplvm.decode(projected) - W[:10]).norm(dim=1)
+    assert (projected_error <= train_error * 1.5 + 1e-3).all()
+    assert all(p.grad is None for p in gplvm.parameters())
+    with pytest.raises(ValueError, match="W must have 12 columns"):
+        gplvm.project(torch.zeros(2, 5))

@@ -243,14 +243,13 @@ class MIGPLVM(gpytorch.Module):
 
         def closure():
             optimiser.zero_grad()
-            with torch.no_grad():
-                alpha = self._alpha
-            mean = self.covar_module(X, self.latent_param.detach()).to_dense() @ alpha
+            mean = self.covar_module(X, self.latent_param.detach()).to_dense() @ self._alpha
             loss = ((mean - targets) ** 2).sum() / (2 * noise) + 0.5 * (X**2).sum()
             loss.backward()
             return loss
 
         optimiser.step(closure)
+        self.zero_grad(set_to_none=True)  # the kernel's hyperparameters are not being fitted here
         return X.detach()
 
     def reprojection(self) -> torch.Tensor:
