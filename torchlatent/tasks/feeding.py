@@ -20,7 +20,7 @@ import torch
 
 from .._checks import DTYPE, as_tensor, as_trajectory, check_choice, check_positive_int
 from ..sim.execute import JointExecutor
-from ..sim.ik import UnreachableError, solve_ik
+from ..sim.ik import IKResult, UnreachableError, solve_ik
 from ..sim.kinematics import WamKinematics
 from ..sim.model import ASSETS, joint_limits, load_model
 from ..task import Rollout
@@ -71,7 +71,7 @@ class FeedingTask:
         if self.bowl.shape != (3,):
             raise ValueError(f"bowl must be (x, y, z), got shape {tuple(self.bowl.shape)}")
         try:
-            solve_ik(self.kinematics, self.bowl[None], self.limits, self.q_rest, tolerance=ik_tolerance, strict=True)
+            self.solve_ik(self.bowl[None], strict=True)
         except UnreachableError:
             raise ValueError(f"bowl {self.bowl.tolist()} is out of the arm's reach") from None
         self._place_bowl()
@@ -94,13 +94,17 @@ class FeedingTask:
         """Distance of a trajectory's lowest ee point to the bowl centre, metres."""
         return lowest_point_reward(self.ee_path(trajectory), self.bowl)[1]
 
+    def solve_ik(self, ee_path: torch.Tensor, strict: bool = False) -> IKResult:
+        """IK of a (T, 3) ee path with this arm's limits, rest posture and tolerance."""
+        return solve_ik(self.kinematics, ee_path, self.limits, self.q_rest, tolerance=self.ik_tolerance, strict=strict)
+
     def joint_path(self, trajectory) -> torch.Tensor:
         """(T, 7) joint angles of a trajectory: IK of an ee path (the closest posture where out of
         reach), or a joint path clamped to the limits."""
         path = as_trajectory(trajectory, self.n_dof)
         if self.space == "joint":
             return torch.clamp(path, self.limits[0], self.limits[1])
-        return solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance).q
+        return self.solve_ik(path).q
 
     def rollout(self, trajectory) -> Rollout:
         """Execute a commanded trajectory in MuJoCo and score the executed ee path.
@@ -112,7 +116,7 @@ class FeedingTask:
         path = as_trajectory(trajectory, self.n_dof)
         info = {}
         if self.space == "cartesian":
-            ik = solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance)
+            ik = self.solve_ik(path)
             q_ref, info["ik_error_m"] = ik.q, ik.error.max().item()
         else:
             q_ref = self.joint_path(path)
@@ -156,7 +160,7 @@ class FeedingTask:
             for axis in (0, 1):
                 path[:, axis] += 0.06 * (rand(1).item() - 0.5) * smooth_bump(n_steps, 0.2 + 0.6 * rand(1).item(), 0.12)
             path[:, 2] = torch.maximum(path[:, 2], food[2].expand(n_steps))  # the scoop stays the lowest point
-            ik = solve_ik(self.kinematics, path, self.limits, self.q_rest, tolerance=self.ik_tolerance)
+            ik = self.solve_ik(path)
             if not ik.reachable.all():
                 continue
             execution = self.executor.run(ik.q.numpy(), self.duration)
