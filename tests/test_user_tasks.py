@@ -68,7 +68,9 @@ def test_cli_suggest_prints_a_trajectory(tmp_path, capsys):
     assert main(["suggest", str(tmp_path / "run"), "--out", str(tmp_path / "next.csv")]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0] == "phase,q0,q1,q2" and len(out) == 81
-    assert (tmp_path / "next.csv").exists()
+    assert (tmp_path / "next.csv").read_text().splitlines() == out
+    assert torch.allclose(torch.tensor([float(v) for v in out[1].split(",")[1:]], dtype=torch.float64),
+                          suggest_next(tmp_path / "run")[0], atol=0, rtol=0)
 
 
 def test_checkpoint_of_a_run(tmp_path):

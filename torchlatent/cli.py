@@ -80,12 +80,9 @@ def _dispatch(args) -> int:
             print("the run has used its whole budget: nothing to execute next")
             return 0
         names = [f"q{j}" for j in range(trajectory.shape[1])]
-        out = Path(args.out) if args.out else None
-        if out is not None:
-            write_trajectory(out, trajectory, names)
-        print("phase," + ",".join(names))
-        for k, row in enumerate(trajectory.tolist()):
-            print(f"{k / (trajectory.shape[0] - 1):.6f}," + ",".join(f"{v:.6f}" for v in row))
+        if args.out:
+            write_trajectory(Path(args.out), trajectory, names)
+        write_trajectory(sys.stdout, trajectory, names)
     elif args.command == "render":
         from .experiments.runner import render_best
 

@@ -104,14 +104,17 @@ class InteractiveTask:
         return Rollout(executed, reward, {"file": str(stem.with_suffix(".csv"))})
 
 
-def write_trajectory(path: Path, trajectory: torch.Tensor, names: list[str]) -> None:
-    """(T, r) trajectory as CSV with a ``phase`` column in [0, 1]."""
+def write_trajectory(destination, trajectory: torch.Tensor, names: list[str]) -> None:
+    """(T, r) trajectory as CSV with a ``phase`` column in [0, 1], to a file path or a text stream."""
+    if not hasattr(destination, "write"):
+        with Path(destination).open("w", newline="") as f:
+            write_trajectory(f, trajectory, names)
+        return
     phase = torch.linspace(0.0, 1.0, trajectory.shape[0], dtype=DTYPE)
-    with Path(path).open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["phase", *names])
-        for s, row in zip(phase.tolist(), trajectory.tolist()):
-            writer.writerow([f"{s:.6f}", *(repr(v) for v in row)])
+    writer = csv.writer(destination, lineterminator="\n")
+    writer.writerow(["phase", *names])
+    for s, row in zip(phase.tolist(), trajectory.tolist()):
+        writer.writerow([f"{s:.6f}", *(repr(v) for v in row)])
 
 
 def read_trajectory(path: Path, names: list[str]) -> torch.Tensor:
