@@ -1,6 +1,6 @@
 """A new bowl position in a handful of executions: warm start across contexts, the ProMP hint.
 
-    python experiments/contextual.py experiments/configs/contextual.yaml [key=value ...]
+    python experiments/contextual.py experiments/configs/contextual.yaml [key=value ...] [--report-only]
 
 (a) ``contextual.earlier_bowls`` are learned from scratch (n_seed + earlier_budget executions);
 then for each of ``sweep.seeds`` a new bowl 2-6 cm from every earlier one (drawn with
@@ -12,7 +12,8 @@ order, the first from scratch, each later one warm-started from all before it.
 Every run stops at ``stop_distance`` (walking: ``walking_stop_distance``) or after its executions
 (scratch / warm); an interrupted run is resumed. Each run writes
 ``result.json`` next to its study files; finished runs are skipped when the script runs again.
-Writes ``results.md`` and ``contextual_new_bowl.png``, ``contextual_walking.png`` to output.dir.
+Writes ``results.md`` and ``contextual_new_bowl.png``, ``contextual_walking.png`` to output.dir;
+``--report-only`` writes them from the runs finished so far and starts none.
 """
 
 from __future__ import annotations
@@ -118,6 +119,21 @@ def jobs(config: dict, out: Path) -> list[tuple[str, tuple, list[str]]]:
     return earlier + new["warm+hint"] + new["warm"] + walks[:1] + new["scratch"] + walks[1:]
 
 
+def finished(config: dict, out: Path) -> dict:
+    """The results of the jobs whose runs have all finished (walking: the positions done in order)."""
+    done = {}
+    for name, (kind, *args), _ in jobs(config, out):
+        if kind == "learn" and (Path(args[1]) / "result.json").exists():
+            done[name] = json.loads((Path(args[1]) / "result.json").read_text())
+        if kind == "walking":
+            files = [out / "walking" / f"seed{args[1]}" / f"position{k + 1}" / "result.json"
+                     for k in range(len(config["contextual"]["walking_bowls"]))]
+            results = [json.loads(f.read_text()) for f in files if f.exists()]
+            if results:
+                done[name] = results
+    return done
+
+
 def _run(config: dict, call: tuple):
     kind, *args = call
     if kind == "walking":
@@ -179,17 +195,18 @@ def report(config: dict, out: Path, done: dict) -> str:
     table = "\n".join(lines)
     (out / "results.md").write_text(table + "\n")
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for ax, key, label, cap in ((axes[0], "to_1cm", "1 cm", "scratch"), (axes[1], "to_3mm", "3 mm", "scratch")):
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), sharey=True)
+    for ax, key, label in ((axes[0], "to_1cm", "1 cm"), (axes[1], "to_3mm", "3 mm")):
         for i, variant in enumerate(VARIANTS):
-            results = [done.get(f"{variant}/seed{s}") for s in seeds]
-            limit = config["contextual"]["scratch_executions" if variant == cap else "warm_executions"]
-            values = [r[key] if r and r[key] is not None else limit + 2 for r in results if r]
-            ax.scatter(values, [i + 0.08 * (k - len(values) / 2) / len(values) for k in range(len(values))],
-                       s=18, label=variant)
+            results = [done[f"{variant}/seed{s}"] for s in seeds if f"{variant}/seed{s}" in done]
+            jitter = [i + 0.25 * (k / max(len(results) - 1, 1) - 0.5) for k in range(len(results))]
+            for r, y in zip(results, jitter):
+                reached = r[key] is not None
+                ax.scatter(r[key] if reached else r["executions"] + 1, y, s=22, color=f"C{i}",
+                           marker="o" if reached else "x")
         ax.set_yticks(range(len(VARIANTS)), VARIANTS)
-        ax.set_xlabel(f"executions to {label} on the new bowl (beyond the run's budget: not reached)")
-    fig.suptitle("A new bowl 2-6 cm from three earlier ones (one point per seed)")
+        ax.set_xlabel(f"executions to {label} (x: not reached in the run's executions)")
+    fig.suptitle("A new bowl 2-6 cm from three earlier ones: one point per seed")
     fig.tight_layout()
     fig.savefig(out / "contextual_new_bowl.png", dpi=120)
     plt.close(fig)
@@ -197,10 +214,13 @@ def report(config: dict, out: Path, done: dict) -> str:
         fig, ax = plt.subplots(figsize=(6, 3.6))
         for name, results in sorted(walks.items()):
             limit = lambda k: config["contextual"]["warm_executions" if k else "scratch_executions"]
-            ax.plot(range(1, len(results) + 1), [r["to_1cm"] or limit(k) + 2 for k, r in enumerate(results)],
+            ax.plot(range(1, len(results) + 1), [r["to_1cm"] or limit(k) + 1 for k, r in enumerate(results)],
                     marker="o", label=name.replace("walking/", ""))
+            missed = [(k + 1, limit(k) + 1) for k, r in enumerate(results) if r["to_1cm"] is None]
+            if missed:
+                ax.scatter(*zip(*missed), marker="x", s=60, color="black", zorder=3)
         ax.set_xlabel("bowl position (each warm-started from all before it)")
-        ax.set_ylabel("executions to 1 cm")
+        ax.set_ylabel("executions to 1 cm (x: not reached)")
         ax.set_title("The walking bowl")
         ax.legend(fontsize=8)
         fig.tight_layout()
@@ -210,6 +230,7 @@ def report(config: dict, out: Path, done: dict) -> str:
 
 
 if __name__ == "__main__":
-    config = load_config(sys.argv[1], sys.argv[2:])
+    only = "--report-only" in sys.argv
+    config = load_config(sys.argv[1], [a for a in sys.argv[2:] if a != "--report-only"])
     out = Path(config["output"]["dir"])
-    print(report(config, out, run_all(config, out)))
+    print(report(config, out, finished(config, out) if only else run_all(config, out)))
