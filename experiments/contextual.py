@@ -190,7 +190,8 @@ def report(config: dict, out: Path, done: dict) -> str:
         n = len(config["contextual"]["walking_bowls"])
         lines += ["## Walking bowl: executions to 1 cm per position", "",
                   "| seed | " + " | ".join(f"position {k + 1}" for k in range(n)) + " |", "|" + "---|" * (n + 1)]
-        lines += [f"| {name.split('seed')[1]} | " + " | ".join(str(r["to_1cm"] or "> budget") for r in results) + " |"
+        lines += [f"| {name.split('seed')[1]} | " + " | ".join([str(r["to_1cm"] or "> budget") for r in results]
+                                                                + ["not run"] * (n - len(results))) + " |"
                   for name, results in sorted(walks.items())]
     table = "\n".join(lines)
     (out / "results.md").write_text(table + "\n")
