@@ -7,8 +7,10 @@
 ``report``: for every sweep directory under the root (runs/beyond/E1, ...), per method label:
 runs, median executions to 1 cm and 3 mm (a run that never got there counts as infinitely many)
 with how many got there, median best distance after 50 and after all executions, runs ending
-<= 1 mm, and the fraction of search proposals on a face of the latent search box. Writes
-results.md and docs-style figures beyond_curves.png into the root.
+<= 1 mm, and the fraction of search proposals on a face of the latent search box; then the same
+pooled over the bowls (sweep directories without a "-" in their name; the others, e.g. E1-no-refit,
+are ablations). Writes results.md and beyond_curves.png (median best distance per execution, one
+panel per bowl) into the root.
 
 ``reach``: PointReachTask with the target 2 cm below the lowest point of every demonstration
 (demos of PointReachTask() stop short), 10 seed + 50 search executions; counts the runs that get
@@ -104,20 +106,22 @@ def plot(sweeps: dict[str, dict[str, list[Path]]], path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
+    labels = list(dict.fromkeys(label for groups in sweeps.values() for label in groups))
+    colours = {label: f"C{i}" for i, label in enumerate(labels)}
     fig, axes = plt.subplots(1, len(sweeps), figsize=(4.5 * len(sweeps), 3.6), sharey=True, squeeze=False)
     for ax, (name, groups) in zip(axes[0], sweeps.items()):
         for label, runs in groups.items():
             best = [np.minimum.accumulate(distances(r)) for r in runs]
             n = min(len(b) for b in best)
-            ax.plot(np.arange(1, n + 1), 1000 * np.median([b[:n] for b in best], axis=0),
-                    label=f"{label} ({len(runs)})")
+            ax.plot(np.arange(1, n + 1), 1000 * np.median([b[:n] for b in best], axis=0), color=colours[label],
+                    label=f"{label} ({len(runs)} runs)")
+        ax.legend(fontsize=7)
         for level in (10, 3, 1):
             ax.axhline(level, color="grey", lw=0.6, ls="--")
         ax.set_yscale("log")
         ax.set_title(name)
         ax.set_xlabel("execution (seed + search)")
     axes[0, 0].set_ylabel("median best distance (mm)")
-    axes[0, -1].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -126,8 +130,14 @@ def plot(sweeps: dict[str, dict[str, list[Path]]], path: Path) -> None:
 def report(root: Path) -> str:
     sweeps = {d.name: collect(d) for d in sorted(root.iterdir()) if d.is_dir() and list(d.glob("*/seed*/summary.json"))}
     text = "\n\n".join(f"### {name}\n\n{markdown(table(groups))}" for name, groups in sweeps.items())
-    (root / "results.md").write_text(text + "\n")
     main = {k: v for k, v in sweeps.items() if "-" not in k}
+    if len(main) > 1:
+        pooled: dict[str, list[Path]] = {}
+        for groups in main.values():
+            for label, runs in groups.items():
+                pooled.setdefault(label, []).extend(runs)
+        text += f"\n\n### all bowls ({', '.join(main)})\n\n{markdown(table(pooled))}"
+    (root / "results.md").write_text(text + "\n")
     if main:
         plot(main, root / "beyond_curves.png")
     return text
