@@ -1,6 +1,7 @@
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -218,3 +219,33 @@ def test_sweep_report(tmp_path):
     assert f"({reached}/2 runs got there)" in table[2]
     assert (tmp_path / "sweep" / "learning_curves.png").stat().st_size > 0
     assert (tmp_path / "sweep" / "results.md").read_text().strip() == "\n".join(table)
+
+
+def test_sweep_variants_repeat_the_grid_each_in_its_folder(tmp_path):
+    from torchlatent.experiments.sweep import sweep_runs
+
+    config = load_config(None, [f"output.dir={tmp_path}", "sweep.methods=[mi-gplvm, cmaes]", "sweep.seeds=[0, 1]",
+                                "sweep.variants={near: {task.bowl: [0.56, 0.05, 0.02]},"
+                                " slow: {method.mi_gplvm.kappa: 2.0, budget: 5}}"])
+    runs = sweep_runs(config)
+    assert [label for label, _ in runs] == ["near/mi-gplvm"] * 2 + ["near/cmaes"] * 2 + ["slow/mi-gplvm"] * 2 \
+        + ["slow/cmaes"] * 2
+    near, slow = runs[0][1], runs[-1][1]
+    assert near["output"]["dir"] == str(tmp_path / "near" / "mi-gplvm" / "seed0")
+    assert slow["output"]["dir"] == str(tmp_path / "slow" / "cmaes" / "seed1")
+    assert near["task"]["bowl"] == [0.56, 0.05, 0.02] and near["budget"] == config["budget"]
+    assert slow["method"]["mi_gplvm"]["kappa"] == 2.0 and slow["budget"] == 5
+    assert slow["task"]["bowl"] == config["task"]["bowl"]
+    assert not near["sweep"]["variants"] and config["sweep"]["variants"]
+
+
+@pytest.mark.parametrize("variants, message", [
+    ("{a: {task.bowl: [1, 2]}}", "'sweep.variants.a': config key 'task.bowl' must be"),
+    ("{a: {method.nope: 1}}", "'sweep.variants.a': unknown config key 'method.nope'"),
+    ("{a: {output.dir: x}}", "'output.dir' cannot differ between variants"),
+    ("{a/b: {budget: 3}}", "a variant name must be a folder name"),
+    ("{a: 3}", "'sweep.variants.a' must map dotted config keys to values"),
+])
+def test_bad_sweep_variants_are_refused_naming_the_variant(variants, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        load_config(None, [f"sweep.variants={variants}"])

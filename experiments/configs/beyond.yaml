@@ -5,20 +5,14 @@
 #   E1 [0.59, 0.05, 0.02]   (+4 cm in x)
 #   E2 [0.55, 0.09, 0.02]   (+4 cm in y)
 #   E3 [0.51, 0.05, 0.02]   (-4 cm in x)
-# Seeds 0-9. 10 seed + 90 search executions per run.
-# One sweep per bowl:
-#   torchlatent sweep experiments/configs/beyond.yaml task.bowl=[0.59,0.05,0.02] output.dir=runs/beyond/E1
-#   torchlatent sweep experiments/configs/beyond.yaml task.bowl=[0.55,0.09,0.02] output.dir=runs/beyond/E2
-#   torchlatent sweep experiments/configs/beyond.yaml task.bowl=[0.51,0.05,0.02] output.dir=runs/beyond/E3
-# Ablations (each step of mi-gplvm-adaptive off in turn), e.g. on E1:
-#   torchlatent sweep experiments/configs/beyond.yaml task.bowl=[0.59,0.05,0.02] sweep.methods=[mi-gplvm-adaptive] \
-#     method.mi_gplvm_adaptive.refit_every=0 output.dir=runs/beyond/E1-no-refit
+# Seeds 0-9. 10 seed + 90 search executions per run. One sweep over bowls x methods x seeds:
+#   torchlatent sweep experiments/configs/beyond.yaml          # runs/beyond/E1/<method>/seed<k>, ...
+# Ablations (each part of mi-gplvm-adaptive switched in turn): experiments/configs/beyond_ablations.yaml
 # Report: python experiments/beyond.py report runs/beyond
 seed: 0
 budget: 90
 task:
   name: feeding
-  bowl: [0.59, 0.05, 0.02]
   n_demos: 50
   demos: default
 method:
@@ -27,10 +21,14 @@ method:
   mi_gplvm: {latent_dim: 4, kappa: 1.0}
   reps: {batch: 10}
 output:
-  dir: runs/beyond/E1
+  dir: runs/beyond
   plots: false
 sweep:
   methods: [mi-gplvm-adaptive, mi-gplvm, reps, turbo-full, cmaes, bo-full]
   seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
   reps_epsilons: [1.0]
   workers: 2
+  variants:
+    E1: {task.bowl: [0.59, 0.05, 0.02]}
+    E2: {task.bowl: [0.55, 0.09, 0.02]}
+    E3: {task.bowl: [0.51, 0.05, 0.02]}

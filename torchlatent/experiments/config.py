@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from pathlib import Path
 
 import yaml
@@ -55,6 +56,7 @@ DEFAULTS: dict = {
         "reps_epsilons": [0.25, 1.0],
         "backend": "local",  # local (process pool) | ray
         "address": "",  # ray: "" starts a local cluster; auto | ray://HOST:PORT joins one
+        "variants": {},  # name -> {dotted key: value}: the grid is run once per variant, in output.dir/<name>
     },
     "reprojection": {"n_splits": 10, "train_fraction": 0.7},
     "contextual": {  # experiments/contextual.py: new bowl positions after earlier ones
@@ -71,7 +73,7 @@ DEFAULTS: dict = {
     },
 }
 
-FREE_FORM = ("task.options",)
+FREE_FORM = ("task.options", "sweep.variants")
 
 CHOICES = {
     "task.name": ("feeding", "point-reach", "custom", "external"),
@@ -238,6 +240,41 @@ def validate(config: dict) -> None:
         raise ConfigError(f"config key 'sweep.workers' must be >= 1, got {sweep['workers']}")
     if sweep["address"] and sweep["backend"] != "ray":
         raise ConfigError(f"config key 'sweep.address' needs sweep.backend=ray, got backend {sweep['backend']!r}")
+    for name in sweep["variants"]:
+        apply_variant(config, name)
+
+
+VARIANT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+
+
+def apply_variant(config: dict, name: str) -> dict:
+    """A copy of ``config`` with the overrides of ``sweep.variants[name]`` (a mapping of dotted keys
+    to values) applied and checked, and without variants of its own.
+
+    Raises:
+        ConfigError: naming the variant and the key, for an invalid name, key or value, or a
+            ``sweep.*`` / ``output.*`` key (a variant is one cell of the grid, in its own folder).
+    """
+    where = f"config key 'sweep.variants.{name}'"
+    if not isinstance(name, str) or not VARIANT_NAME.fullmatch(name):
+        raise ConfigError(f"{where}: a variant name must be a folder name of letters, digits and _.+-")
+    overrides = config["sweep"]["variants"][name]
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"{where} must map dotted config keys to values, got {overrides!r}")
+    variant = copy.deepcopy(config)
+    variant["sweep"]["variants"] = {}
+    for key, value in overrides.items():
+        if str(key).split(".")[0] in ("sweep", "output"):
+            raise ConfigError(f"{where}: {key!r} cannot differ between variants")
+        try:
+            set_key(variant, str(key), value)
+        except ConfigError as err:
+            raise ConfigError(f"{where}: {err}") from None
+    try:
+        validate(variant)
+    except ConfigError as err:
+        raise ConfigError(f"{where}: {err}") from None
+    return variant
 
 
 def get_key(config: dict, dotted: str):

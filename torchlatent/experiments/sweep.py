@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from .config import ConfigError
+from .config import ConfigError, apply_variant
 from .runner import run_experiment
 
 
@@ -27,8 +27,17 @@ class SweepError(RuntimeError):
 def sweep_runs(config: dict) -> list[tuple[str, dict]]:
     """(label, config) of every run of the grid; REPS runs once per ``sweep.reps_epsilons``.
 
-    Run k of method m goes to ``output.dir/<label>/seed<k>``.
+    Run k of method m goes to ``output.dir/<label>/seed<k>``; with ``sweep.variants`` the grid is
+    repeated per variant, in ``output.dir/<variant>/<label>/seed<k>`` (label ``<variant>/<label>``).
     """
+    variants = config["sweep"]["variants"]
+    if variants:
+        runs = []
+        for name in variants:
+            variant = apply_variant(config, name)
+            variant["output"]["dir"] = str(Path(config["output"]["dir"]) / name)
+            runs += [(f"{name}/{label}", run) for label, run in sweep_runs(variant)]
+        return runs
     runs = []
     for method in config["sweep"]["methods"]:
         variants = ([(f"reps-eps{e:g}", e) for e in config["sweep"]["reps_epsilons"]] if method == "reps"
