@@ -1,4 +1,4 @@
-# Ablations of mi-gplvm-adaptive on bowl E1 of beyond.yaml ([0.59, 0.05, 0.02]), seeds 0-4,
+# Ablations of mi-gplvm-adaptive on bowl E1 of beyond.yaml ([0.59, 0.05, 0.02]), seeds 0-2,
 # 10 seed + 90 search executions: each part of the method switched, one at a time, against its
 # defaults (refit every 10 tells, trust region, log rewards, no off-manifold exploration, MAP GPLVM).
 # The full method's runs are those of beyond.yaml (runs/beyond/E1/mi-gplvm-adaptive).
@@ -19,7 +19,7 @@ output:
   plots: false
 sweep:
   methods: [mi-gplvm-adaptive]
-  seeds: [0, 1, 2, 3, 4]
+  seeds: [0, 1, 2]
   workers: 2
   variants:
     E1-no-refit: {method.mi_gplvm_adaptive.refit_every: 0}             # step 1 off
