@@ -254,3 +254,58 @@ def test_permutation_correction_is_the_mean_over_seeded_shuffles():
         expected = (estimate(torch.arange(300)) - shuffled.mean(0)).clamp_min(0)
         got = mutual_information(W, y, estimator=estimator, n_permutations=5, seed=4)
         assert expected[0] > 0.05 and torch.allclose(got, expected, rtol=0, atol=1e-12)
+
+
+def discretised_gaussian_mi(rho, x_edges, y_edges):
+    """MI (nats) of a standard bivariate Gaussian with correlation rho cut at the given edges."""
+    from scipy.stats import multivariate_normal
+
+    gauss = multivariate_normal(mean=[0.0, 0.0], cov=[[1.0, rho], [rho, 1.0]])
+    cdf = np.array([[gauss.cdf([a, b]) for b in y_edges] for a in x_edges])  # edges with +-8 as the tails
+    p = np.diff(np.diff(cdf, axis=0), axis=1)
+    px, py = p.sum(1, keepdims=True), p.sum(0, keepdims=True)
+    p, outer = p.ravel(), (px * py).ravel()
+    return float(sum(pi * math.log(pi / qi) for pi, qi in zip(p, outer) if pi > 0))
+
+
+@pytest.mark.parametrize("rho", [0.5, 0.8])
+@pytest.mark.parametrize("bins", range(2, 9))
+@pytest.mark.parametrize("binning", ["equal-frequency", "equal-width"])
+def test_binned_matches_discretised_gaussian(rho, bins, binning):
+    # the binned estimate converges to the MI of the discretised Gaussian (-0.5 log(1 - rho^2) as bins grow)
+    from scipy.stats import norm
+
+    x, y = gaussian_pair(rho, 20000, seed=bins)
+    if binning == "equal-frequency":
+        edges = [norm.ppf(np.linspace(0, 1, bins + 1))] * 2
+    else:
+        edges = [np.linspace(v.min().item(), v.max().item(), bins + 1) for v in (x[:, 0], y)]
+    edges = [np.clip(e, -8, 8) for e in edges]
+    truth = discretised_gaussian_mi(rho, *edges)
+    got = mutual_information(x, y, bins=bins, binning=binning, correction="miller-madow").item()
+    assert abs(got - truth) < 0.01
+    assert truth <= -0.5 * math.log(1 - rho**2)
+
+
+@pytest.mark.parametrize("rho", [0.3, 0.6, 0.8])
+@pytest.mark.parametrize("k", range(3, 11))
+@pytest.mark.parametrize("correction", [None, "permutation"])
+def test_knn_matches_gaussian_closed_form_for_every_k(rho, k, correction):
+    x, y = gaussian_pair(rho, 5000, seed=k)
+    truth = -0.5 * math.log(1 - rho**2)
+    got = mutual_information(x, y, estimator="knn", k=k, correction=correction, n_permutations=5).item()
+    assert abs(got - truth) < 0.04
+
+
+def test_equal_width_bins_follow_the_range():
+    x = torch.tensor([[0.0], [0.1], [0.2], [10.0]], dtype=torch.float64).repeat(5, 1)
+    y = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=torch.float64).repeat(5)
+    # width bins put the three small values together: x determines y exactly, I = H(y)
+    h = -(0.75 * math.log(0.75) + 0.25 * math.log(0.25))
+    got = mutual_information(x, y, bins=2, binning="equal-width", correction=None).item()
+    assert abs(got - h) < 1e-12
+
+
+def test_bad_binning():
+    with pytest.raises(ValueError, match="binning must be one of"):
+        mutual_information(torch.zeros(10, 2), torch.arange(10.0), binning="quantile")

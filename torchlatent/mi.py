@@ -2,11 +2,12 @@
 
 Two estimators of I(w_d; R) from N samples, both in nats:
 
-* ``"binned"`` (the paper's choice, its ref. [19]): both variables are cut into B equal-frequency
-  bins (by rank, so the estimate does not change under monotone transforms) and the plug-in
-  I = H(w) + H(R) - H(w, R) is taken on the counts. Default B = max(2, floor(sqrt(N / 5))),
-  the rule that keeps at least five expected samples per cell of the B x B table
-  (B = 3 at N = 50, 20 at N = 2000).
+* ``"binned"`` (the paper's choice, its ref. [19]): both variables are cut into B bins and the
+  plug-in I = H(w) + H(R) - H(w, R) is taken on the counts. ``binning="equal-frequency"``
+  (default) bins by rank, so the estimate does not change under monotone transforms;
+  ``"equal-width"`` cuts [min, max] of each variable into B intervals of equal width.
+  Default B = max(2, floor(sqrt(N / 5))), the rule that keeps at least five expected samples per
+  cell of the B x B table (B = 3 at N = 50, 20 at N = 2000).
 * ``"knn"``: Kraskov-Stoegbauer-Grassberger estimator 1 (Kraskov, Stoegbauer & Grassberger 2004,
   Eq. 8) with k neighbours in the max-norm, I = psi(k) + psi(N) - < psi(n_w + 1) + psi(n_R + 1) >,
   on the columns and rewards standardised to zero mean and unit standard deviation.
@@ -38,6 +39,7 @@ from scipy.spatial import cKDTree
 from ._checks import DTYPE, as_tensor, check_choice, check_positive_int
 
 ESTIMATORS = ("binned", "knn")
+BINNINGS = ("equal-frequency", "equal-width")
 CORRECTIONS = ("miller-madow", "permutation", None)
 
 
@@ -55,6 +57,7 @@ def mutual_information(
     k: int = 3,
     n_permutations: int = 50,
     seed: int = 0,
+    binning: str = "equal-frequency",
 ) -> torch.Tensor:
     """MI of each column of ``W`` with ``R``.
 
@@ -67,6 +70,7 @@ def mutual_information(
         k: neighbours for ``estimator="knn"``.
         n_permutations: shuffles for ``correction="permutation"``.
         seed: seed of the shuffles (``torch.randperm`` on a generator seeded with it).
+        binning: ``"equal-frequency"`` or ``"equal-width"`` bins for ``estimator="binned"``.
 
     Returns:
         (D,) MI estimates in nats, each >= 0.
@@ -84,11 +88,12 @@ def mutual_information(
         raise ValueError(f"W needs at least 4 samples to estimate MI, got {n}")
     check_choice(estimator, "estimator", ESTIMATORS)
     check_choice(correction, "correction", CORRECTIONS)
+    check_choice(binning, "binning", BINNINGS)
     if R.max() == R.min():
         return torch.zeros(W.shape[1], dtype=DTYPE)
     if estimator == "binned":
         bins = default_bins(n) if bins is None else check_positive_int(bins, "bins", minimum=2)
-        estimate = _BinnedMI(W, R, bins, miller_madow=correction == "miller-madow")
+        estimate = _BinnedMI(W, R, bins, miller_madow=correction == "miller-madow", binning=binning)
     else:
         k = check_positive_int(k, "k")
         if k >= n:
@@ -135,6 +140,13 @@ def _equal_frequency_bins(x: torch.Tensor, bins: int) -> torch.Tensor:
     return torch.from_numpy(_ranks(x.detach().cpu().numpy()) * bins // n)
 
 
+def _equal_width_bins(x: torch.Tensor, bins: int) -> torch.Tensor:
+    """Bin index in [0, bins) of each entry of x (..., N): [min, max] of each row cut into equal widths."""
+    lo, hi = x.min(-1, keepdim=True).values, x.max(-1, keepdim=True).values
+    scaled = (x - lo) / (hi - lo).clamp_min(1e-300)  # a constant row lands in bin 0
+    return (scaled * bins).floor().clamp(0, bins - 1).to(torch.int64)
+
+
 def _plogp_table(n: int) -> torch.Tensor:
     """(n + 1,) p log p at p = c / n for every count c = 0..n (0 log 0 = 0)."""
     p = torch.arange(n + 1, dtype=DTYPE) / n
@@ -144,16 +156,19 @@ def _plogp_table(n: int) -> torch.Tensor:
 class _BinnedMI:
     """Plug-in binned MI (Eq. 11) of the columns of W (N, D) with shuffles of R (N,).
 
-    W's and R's bin codes are computed once; calling with a permutation (N,) of the samples
-    returns the (D,) estimate against R[permutation], with one bincount over the (D, B, B) table.
+    W's and R's bin codes (equal-frequency or equal-width ``binning``) are computed once; calling
+    with a permutation (N,) of the samples returns the (D,) estimate against R[permutation], with
+    one bincount over the (D, B, B) table.
     """
 
-    def __init__(self, W: torch.Tensor, R: torch.Tensor, bins: int, miller_madow: bool):
+    def __init__(self, W: torch.Tensor, R: torch.Tensor, bins: int, miller_madow: bool,
+                 binning: str = "equal-frequency"):
         n, dim = W.shape
         self.n, self.bins, self.miller_madow = n, bins, miller_madow
         self.plogp = _plogp_table(n)
-        w_codes = _equal_frequency_bins(W.T.contiguous(), bins)  # (D, N)
-        r_codes = _equal_frequency_bins(R, bins)  # (N,)
+        codes = _equal_frequency_bins if binning == "equal-frequency" else _equal_width_bins
+        w_codes = codes(W.T.contiguous(), bins)  # (D, N)
+        r_codes = codes(R, bins)  # (N,)
         index_dtype = torch.int32 if dim * bins * bins < 2**31 else torch.int64
         w_codes, r_codes = w_codes.to(index_dtype), r_codes.to(index_dtype)
         rows = torch.arange(dim, dtype=index_dtype)[:, None] * bins  # (D, 1) row offsets
