@@ -100,7 +100,11 @@ def test_bad_input(kwargs, W, R, match):
 
 def test_bad_constructor_arguments():
     with pytest.raises(ValueError, match="weighting"):
-        MIGPLVM(weighting="square")
+        MIGPLVM(weighting="cube")
+    with pytest.raises(ValueError, match="relevance"):
+        MIGPLVM(relevance="gradient")
+    with pytest.raises(ValueError, match="normalisation"):
+        MIGPLVM(normalisation="rows")
     with pytest.raises(ValueError, match="latent_dim"):
         MIGPLVM(latent_dim=0)
     with pytest.raises(ValueError, match="mi_floor"):

@@ -3,7 +3,7 @@
 :class:`GPLVM` models targets Y (N, D) with latent points X (N, Q), the MAP estimate of
 
     log p(Y | X) + log N(X | 0, I) + log p(hyperparameters),
-    log p(Y | X) = sum_d log N(y_:,d | 0, K + sigma_noise^2 I)            (Eq. 10)
+    log p(Y | X) = sum_d c_d log N(y_:,d | 0, K + sigma_noise^2 I)        (Eq. 10; c_d = 1 there)
 
 with one SE-ARD kernel K shared by all D outputs (Eq. 4), X initialised by PCA and held in a
 gpytorch ``MAPLatentVariable`` with its registered N(0, I) prior. Its predictive mean at new
@@ -58,11 +58,21 @@ class GPLVM(gpytorch.Module):
         self.to(DTYPE)
         self.latent_variable: MAPLatentVariable | None = None
         self.point_weights: torch.Tensor | None = None  # (N,) in (0, 1]; None: every point alike
+        self.column_weights: torch.Tensor | None = None  # (D,) >= 0; None: every output alike
 
-    def fit(self, Y) -> "GPLVM":
-        """Find the MAP latent points and hyperparameters for targets Y (N, D)."""
+    def fit(self, Y, column_weights=None) -> "GPLVM":
+        """Find the MAP latent points and hyperparameters for targets Y (N, D).
+
+        ``column_weights`` c (D,) >= 0 raise output d's likelihood term to the power c_d (Eq. 10),
+        e.g. a supervised GPLVM's reward column weighted against the D - 1 others (None: all 1).
+        """
         Y = as_tensor(Y, "Y", ndim=2)
         n, d = Y.shape
+        if column_weights is not None:
+            column_weights = as_tensor(column_weights, "column_weights", ndim=1)
+            if column_weights.shape[0] != d or (column_weights < 0).any() or not (column_weights > 0).any():
+                raise ValueError(f"column_weights must be ({d},) values >= 0, not all 0")
+        self.column_weights = column_weights
         if self.latent_dim > d:
             raise ValueError(f"latent_dim={self.latent_dim} exceeds the data dimension D={d} of W")
         if n < self.latent_dim + 2:
@@ -120,7 +130,12 @@ class GPLVM(gpytorch.Module):
         K = self.covar_module(X).to_dense() + self._noise(n)
         L = torch.linalg.cholesky(K)
         alpha = torch.cholesky_solve(Y, L)
-        log_lik = -0.5 * (Y * alpha).sum() - d * L.diagonal().log().sum() - 0.5 * n * d * math.log(2 * math.pi)
+        if self.column_weights is None:
+            log_lik = -0.5 * (Y * alpha).sum() - d * L.diagonal().log().sum() - 0.5 * n * d * math.log(2 * math.pi)
+        else:
+            c = self.column_weights
+            log_lik = (-0.5 * (c * (Y * alpha).sum(0)).sum() - c.sum() * L.diagonal().log().sum()
+                       - 0.5 * n * c.sum() * math.log(2 * math.pi))
         # The latent prior first, then the hyperparameter priors: a fixed order of summation.
         priors = sorted(self.named_priors(), key=lambda item: not item[0].startswith("latent_variable"))
         return log_lik + sum(prior.log_prob(closure(module)).sum() for _, module, prior, closure, _ in priors)
@@ -162,18 +177,22 @@ class GPLVM(gpytorch.Module):
         with torch.no_grad():
             return self.covar_module(X, self.latent_variable.X).to_dense() @ self._alpha
 
-    def project(self, Y, max_iter: int = 200) -> torch.Tensor:
-        """Latent points of new targets: argmin_x ||predict(x) - y||^2 / (2 sigma^2) + ||x||^2 / 2 per row.
+    def project(self, Y, max_iter: int = 200, column_weights=None) -> torch.Tensor:
+        """Latent points of new targets: argmin_x sum_d c_d (predict(x) - y)_d^2 / (2 sigma^2) + ||x||^2 / 2
+        per row.
 
-        Each row starts at the training latent point with the nearest target.
+        Each row starts at the training latent point with the nearest target (in the same c-weighted norm).
 
         Args:
             Y: (M, D) targets in the units of the training targets.
+            column_weights: c (D,) >= 0, e.g. 0 for an output unknown for the new rows (None: all 1).
 
         Returns:
             (M, Q) latent points.
         """
-        nearest = torch.cdist(Y, self.train_targets).argmin(1)
+        c = torch.ones(Y.shape[1], dtype=DTYPE) if column_weights is None else column_weights
+        root = c.sqrt()
+        nearest = torch.cdist(Y * root, self.train_targets * root).argmin(1)
         X = torch.nn.Parameter(self.latent[nearest].clone())
         optimiser = torch.optim.LBFGS([X], max_iter=max_iter, line_search_fn="strong_wolfe")
         noise = self.likelihood.noise.detach()
@@ -182,7 +201,7 @@ class GPLVM(gpytorch.Module):
         def closure():
             optimiser.zero_grad()
             mean = self.covar_module(X, train_X).to_dense() @ self._alpha
-            loss = ((mean - Y) ** 2).sum() / (2 * noise) + 0.5 * (X**2).sum()
+            loss = (c * (mean - Y) ** 2).sum() / (2 * noise) + 0.5 * (X**2).sum()
             loss.backward()
             return loss
 
@@ -197,6 +216,8 @@ class GPLVM(gpytorch.Module):
                  "parameters": self.state_dict()}
         if self.point_weights is not None:
             state["point_weights"] = self.point_weights
+        if self.column_weights is not None:
+            state["column_weights"] = self.column_weights
         return state
 
     @classmethod
@@ -205,6 +226,7 @@ class GPLVM(gpytorch.Module):
         model = cls(state["latent_dim"], state["max_iter"])
         model.train_targets = state["train_targets"]
         model.point_weights = state.get("point_weights")
+        model.column_weights = state.get("column_weights")
         model._set_latent(state["parameters"]["latent_variable.X"].clone())
         model.load_state_dict(state["parameters"])
         model._cache_posterior()
@@ -220,8 +242,9 @@ class MIGPLVM:
 
     Args:
         latent_dim: Q, the latent dimension (paper: 4).
-        weighting: ``"sqrt"`` (default, Eq. 15), ``"linear"`` (Eq. 17) or ``"none"`` (plain GPLVM).
-        mi_floor, mi_options: of :class:`torchlatent.weighting.MIWeighting`.
+        weighting: ``"sqrt"`` (default, Eq. 15), ``"linear"`` (Eq. 17), ``"square"`` or ``"none"``
+            (plain GPLVM).
+        mi_floor, mi_options, relevance, normalisation: of :class:`torchlatent.weighting.MIWeighting`.
         max_iter: L-BFGS iterations of the MAP fit.
 
     Example:
@@ -231,8 +254,9 @@ class MIGPLVM:
     """
 
     def __init__(self, latent_dim: int = 4, weighting: str = "sqrt", mi_floor: float = 0.05,
-                 mi_options: dict | None = None, max_iter: int = 300):
-        self.transform = MIWeighting(weighting, mi_floor, mi_options)
+                 mi_options: dict | None = None, max_iter: int = 300, relevance: str = "mi",
+                 normalisation: str = "global"):
+        self.transform = MIWeighting(weighting, mi_floor, mi_options, relevance, normalisation)
         self.gp = GPLVM(latent_dim, max_iter)
         self.latent_dim = self.gp.latent_dim
         self.weighting = weighting
@@ -342,7 +366,8 @@ class MIGPLVM:
         """The fitted model saved by :meth:`fitted_state`."""
         transform = MIWeighting.from_state(state["weighting"])
         gp = GPLVM.from_state(state["gplvm"])
-        model = cls(gp.latent_dim, transform.weighting, transform.mi_floor, transform.mi_options, gp.max_iter)
+        model = cls(gp.latent_dim, transform.weighting, transform.mi_floor, transform.mi_options, gp.max_iter,
+                    transform.relevance, transform.normalisation)
         model.transform, model.gp, model._fitted = transform, gp, True
         return model
 
