@@ -5,13 +5,14 @@
 # (mi | supervised | promp), weighting (none | sqrt | linear | square: M^0, M^0.5, M^1, M^2), mi_floor,
 # mi (options of torchlatent.mutual_information), relevance (mi | ard), normalisation (global | column),
 # reward_weight and reward_target (score | reward) of the supervised GPLVM. Defaults: the paper's
-# MI-GPLVM as shipped (binned, 3 equal-frequency bins at N = 35, permutation correction, sqrt, floor 0.05).
+# MI-GPLVM as shipped (binned, max(2, floor(sqrt(N / 5))) = 2 equal-frequency bins at N = 35,
+# permutation correction, sqrt, floor 0.05).
 seed: 0
 demo_seed: 0            # the demonstrator of the shipped demos
 pool_seed: 1            # a second, generated set of demos of the same demonstrator (demo-count study)
 n_basis: 11
 latent_dim: 4
-n_splits: 3
+n_splits: 2             # outer splits (compute-bound: each split is 2 x 26 GPLVM fits)
 train_fraction: 0.7
 inner_fraction: 0.7     # inner split of the 35 training demos: 24 fit / 11 selection
 workers: 2
@@ -22,8 +23,8 @@ figure: docs/figures/reprojection_study.png
 settings:
   promp: {model: promp}                      # no latent model: the ProMP fit itself (the floor)
   gplvm: {weighting: none}
-  mi-gplvm: {}                               # = binned equal-frequency, 3 bins at N = 35
-  freq-b2: {mi: {bins: 2}}
+  mi-gplvm: {}                               # = binned equal-frequency, 2 bins at N = 35 (3 at N = 50)
+  freq-b3: {mi: {bins: 3}}
   freq-b5: {mi: {bins: 5}}
   freq-b8: {mi: {bins: 8}}
   width-b2: {mi: {bins: 2, binning: equal-width}}
