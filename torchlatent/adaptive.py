@@ -33,6 +33,10 @@ extension is an option, so that each one's contribution can be measured:
 5. ``reward_transform``: ``log`` (default) fits the surrogate to -log(-R) instead of R, so that
    on Eq. 18's R = -d^2 it resolves millimetres next to decimetres (standardised R puts 1 mm and
    3 mm within the surrogate's noise); ``none`` fits R.
+6. Warm start (:meth:`AdaptiveMIGPLVM.warm_start`): earlier runs at other contexts make the
+   surrogate a :class:`torchlatent.contextual.ContextualOptimizer` over (search point, context);
+   their weights are projected into the current search space (:meth:`points_of`), again after
+   every refit, and their rewards enter through the same ``reward_transform``.
 
 Defaults (chosen on a tuning bowl, README): refit every 10 tells, rank_k 0.1, no exploration
 off the manifold (both designs are options), trust region on, MAP GPLVM, log rewards. With
@@ -46,6 +50,7 @@ import torch
 from ._checks import DTYPE
 from .bayesian_gplvm import BayesianMIGPLVM
 from .bo import BayesianOptimizer
+from .contextual import RELEVANCE, ContextualOptimizer, WarmStart
 from .gplvm import MIGPLVM
 from .latent_methods import MIGPLVMUCB
 from .method import Method, Proposal, register
@@ -89,6 +94,8 @@ class AdaptiveMIGPLVM(Method):
     CHOICES = {**MIGPLVMUCB.CHOICES, "explore": EXPLORE, "gplvm": tuple(EMBEDDINGS),
                "reward_transform": ("none", "log")}
 
+    supports_warm_start = True
+
     def __init__(self, weights, rewards, seed: int = 0, n_seed: int = 10, **options):
         super().__init__(weights, rewards, seed, n_seed, **options)
         o = self.options
@@ -109,8 +116,31 @@ class AdaptiveMIGPLVM(Method):
         self.pending_points: dict[int, torch.Tensor] = {}  # id -> point in the current coordinates
         self.n_search = self.n_on_face = 0  # search proposals, and those on a face of the box
         self.region = TrustRegion(self.dim, failure_tolerance=o["failure_tolerance"]) if o["trust_region"] else None
+        self.earlier: WarmStart | None = None  # earlier runs at other contexts (warm start)
+        self.first_queue = torch.empty(0, D, dtype=DTYPE)  # weights to propose before anything else
         self._new_directions()
         self._new_surrogate()
+
+    def warm_start(self, earlier: WarmStart) -> None:
+        """Start from earlier runs at other contexts and/or with given first proposals.
+
+        The earlier weights (M, D) get their search points (:meth:`points_of`) and, with
+        ``target(rewards)`` and their contexts, make the surrogate a :class:`ContextualOptimizer`
+        at ``earlier.context``; every refit projects them again into the new space. They replace
+        the seed trials when the fitted context kernel relates the new context to theirs
+        (``relevance() >= RELEVANCE``). ``earlier.first`` (K, D) are proposed first (phase
+        ``"hint"``). Zero earlier rollouts and K = 0 change nothing.
+        """
+        if self.n_proposed:
+            raise ValueError("warm_start must come before the first ask")
+        if earlier.n_rollouts:
+            self.earlier = earlier
+            points = self.points_of(earlier.weights)
+            self._new_surrogate(points)
+            self._observe_earlier(points)
+            if earlier.n_rollouts >= 2 and self.surrogate.relevance() >= RELEVANCE:
+                self.seed_queue = self.seed_queue[:0]
+        self.first_queue = earlier.first.clone()
 
     @classmethod
     def check_ranges(cls, options: dict) -> None:
@@ -157,7 +187,11 @@ class AdaptiveMIGPLVM(Method):
         if carried is not None and carried.shape[0]:
             hull = torch.stack([torch.minimum(box[0], carried.min(0).values),
                                 torch.maximum(box[1], carried.max(0).values)])
-        self.surrogate = BayesianOptimizer(hull, kappa=self.options["kappa"], seed=self.seed)
+        if self.earlier is None:
+            self.surrogate = BayesianOptimizer(hull, kappa=self.options["kappa"], seed=self.seed)
+        else:
+            self.surrogate = ContextualOptimizer(hull, self.earlier.context, self.earlier.context_scale,
+                                                 kappa=self.options["kappa"], seed=self.seed)
         self.box = self.surrogate.bounds.clone() if torch.equal(hull, box) else box
 
     def decode(self, points: torch.Tensor) -> torch.Tensor:
@@ -186,9 +220,16 @@ class AdaptiveMIGPLVM(Method):
                              f"-distance^2), got {rewards.max().item()!r}; use reward_transform='none'")
         return -torch.log(-rewards)
 
+    def _observe_earlier(self, points: torch.Tensor) -> None:
+        """The earlier runs' rollouts at their search points (M, Q + P) into the surrogate."""
+        self.surrogate.observe(points, self.target(self.earlier.rewards), self.earlier.contexts)
+
     # ------------------------------------------------------------------ protocol
     def _propose(self, n: int, pending: list[Proposal]):
         proposals = []
+        while len(proposals) < n and self.first_queue.shape[0]:
+            weights, self.first_queue = self.first_queue[0], self.first_queue[1:]
+            proposals.append((weights, self.points_of(weights[None])[0], "hint"))
         while len(proposals) < n and self.seed_queue.numel():
             z = self.embedding.latent[int(self.seed_queue[0])]
             self.seed_queue = self.seed_queue[1:]
@@ -209,10 +250,20 @@ class AdaptiveMIGPLVM(Method):
         if self.region is None:
             return self.box
         low, width = self.box[0], self.box[1] - self.box[0]
-        unit = ((self.surrogate.train_X[self.surrogate.train_R.argmax()] - low) / width).clamp(0, 1)
+        unit = ((self._incumbent() - low) / width).clamp(0, 1)
         scaling = (self.surrogate.bounds[1] - self.surrogate.bounds[0]) / width  # surrogate units -> box units
         model = self.surrogate.model or self.surrogate.fit()
         return low + width * self.region.box(unit, lengthscales_of(model) * scaling)
+
+    def _incumbent(self) -> torch.Tensor:
+        """The trust region's centre (Q + P,): the best of the run's own observations; before
+        the first (warm-started), the earlier point of highest posterior mean at the current
+        context (earlier rewards were earned at other contexts)."""
+        X, R = self.surrogate.train_X, self.surrogate.train_R
+        own = X.shape[0] - (0 if self.earlier is None else self.earlier.n_rollouts)
+        if own:
+            return X[-own:][R[-own:].argmax()]
+        return X[self.surrogate.predict(X)[0].argmax()]
 
     def _count_faces(self, points: torch.Tensor) -> None:
         Q = self.options["latent_dim"]
@@ -253,17 +304,25 @@ class AdaptiveMIGPLVM(Method):
         points = self.points_of(self.obs_W, self.embedding.latent[n_demos:])
         for i in sorted(self.pending_points):
             self.pending_points[i] = self.points_of(self.pending[i].weights[None])[0]
-        self._new_surrogate(torch.cat([points, *[x[None] for x in self.pending_points.values()]]))
+        earlier = points[:0] if self.earlier is None else self.points_of(self.earlier.weights)
+        self._new_surrogate(torch.cat([earlier, points, *[x[None] for x in self.pending_points.values()]]))
+        if self.earlier is not None:
+            self._observe_earlier(earlier)
         self.surrogate.observe(points, self.target(self.obs_R))
 
     # ------------------------------------------------------------------ state
     def _state(self) -> dict:
-        return {"embedding": self.embedding.fitted_state(), "seed_queue": self.seed_queue, "obs_W": self.obs_W,
-                "obs_R": self.obs_R, "n_fitted": self.n_fitted, "n_since_refit": self.n_since_refit,
-                "surrogate": self.surrogate.state(), "box": self.box,
-                "pending_points": [[i, x] for i, x in sorted(self.pending_points.items())],
-                "n_search": self.n_search, "n_on_face": self.n_on_face,
-                "region": self.region.state() if self.region is not None else "none"}
+        state = {"embedding": self.embedding.fitted_state(), "seed_queue": self.seed_queue, "obs_W": self.obs_W,
+                 "obs_R": self.obs_R, "n_fitted": self.n_fitted, "n_since_refit": self.n_since_refit,
+                 "surrogate": self.surrogate.state(), "box": self.box,
+                 "pending_points": [[i, x] for i, x in sorted(self.pending_points.items())],
+                 "n_search": self.n_search, "n_on_face": self.n_on_face,
+                 "region": self.region.state() if self.region is not None else "none"}
+        if self.earlier is not None:
+            e = self.earlier
+            state["earlier"] = {"weights": e.weights, "rewards": e.rewards, "contexts": e.contexts,
+                                "context": e.context, "context_scale": e.context_scale}
+        return {**state, "first_queue": self.first_queue} if self.first_queue.shape[0] else state
 
     def _load_state(self, state: dict) -> None:
         self.embedding = EMBEDDINGS[self.options["gplvm"]].from_fitted_state(state["embedding"])
@@ -275,3 +334,6 @@ class AdaptiveMIGPLVM(Method):
         self.pending_points = {int(i): x for i, x in state["pending_points"]}
         self.n_search, self.n_on_face = int(state["n_search"]), int(state["n_on_face"])
         self.region = None if state["region"] == "none" else TrustRegion.from_state(state["region"])
+        e = state.get("earlier")
+        self.earlier = None if e is None else WarmStart(**e, first=self.first_queue[:0])
+        self.first_queue = state.get("first_queue", self.first_queue[:0])
