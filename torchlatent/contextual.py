@@ -68,11 +68,18 @@ class WarmStart:
         return self.weights.shape[0]
 
 
+def warm_start_methods() -> list[str]:
+    """The names of the registered methods with ``supports_warm_start``, sorted."""
+    from .method import registry
+
+    return sorted(name for name, cls in registry().items() if getattr(cls, "supports_warm_start", False))
+
+
 def warm_start_method(method, earlier: WarmStart) -> None:
     """``method.warm_start(earlier)``, or ValueError naming a method that cannot use it."""
     if not getattr(method, "supports_warm_start", False):
         raise ValueError(f"method {method.name!r} cannot use warm_start or a via-point hint; methods that can: "
-                         "those with supports_warm_start (mi-gplvm, gplvm)")
+                         f"{', '.join(warm_start_methods())}")
     method.warm_start(earlier)
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import yaml
 
+from ..contextual import warm_start_methods
 from ..method import config_section, registry
 
 METHOD_CLASSES = registry()
@@ -65,6 +66,8 @@ DEFAULTS: dict = {
         "scratch_executions": 50,  # at most, per run from scratch ...
         "warm_executions": 20,  # ... and per warm-started run
         "stop_distance": 0.003,  # a run stops once this close (m)
+        "new_bowl_methods": [],  # the methods learning the new bowls ([]: method.name)
+        "variants": ["scratch", "warm", "warm+hint"],  # how each of them learns a new bowl
         "walking_bowls": [],  # the walking bowl: positions in order, each warm-started from all before
         "walking_seeds": [0],
         "walking_stop_distance": 0.01,  # a walking-bowl run stops once this close (m)
@@ -225,7 +228,7 @@ def validate(config: dict) -> None:
     if (config["warm_start"] or config["via_point_hint"]) and \
             not getattr(METHOD_CLASSES[config["method"]["name"]], "supports_warm_start", False):
         raise ConfigError(f"config keys 'warm_start' / 'via_point_hint': method {config['method']['name']!r} "
-                          "cannot be warm-started")
+                          f"cannot be warm-started; methods that can: {', '.join(warm_start_methods())}")
     sweep = config["sweep"]
     for method in sweep["methods"]:
         if method not in METHODS:
