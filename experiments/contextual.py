@@ -4,8 +4,10 @@
 
 (a) ``contextual.earlier_bowls`` are learned from scratch (n_seed + earlier_budget executions);
 then for each of ``sweep.seeds`` a new bowl 2-6 cm from every earlier one (drawn with
-``contextual.new_bowl_seed``) is learned three ways: from scratch, warm-started from the earlier
-runs, and warm-started with the ProMP conditioned on the new bowl as first proposal (``hint``).
+``contextual.new_bowl_seed``) is learned by each of ``contextual.new_bowl_methods`` (default:
+``method.name``, which also learns the earlier bowls) in each of ``contextual.variants``: from
+scratch, warm-started from the earlier runs, and warm-started with the ProMP conditioned on the
+new bowl as first proposal (``warm+hint``).
 (b) the walking bowl: for each of ``contextual.walking_seeds``, ``contextual.walking_bowls`` in
 order, the first from scratch, each later one warm-started from all before it.
 
@@ -31,7 +33,8 @@ import torch
 
 from torchlatent import optimize
 from torchlatent.experiments.config import load_config
-from torchlatent.experiments.runner import load_demos, method_options
+from torchlatent.experiments.runner import load_demos
+from torchlatent.method import config_section, registry
 from torchlatent.task import StopRun
 from torchlatent.tasks import FeedingTask
 
@@ -55,14 +58,33 @@ def new_bowls(config: dict) -> list[list[float]]:
     return bowls
 
 
+def methods_and_variants(config: dict) -> list[tuple[str, str]]:
+    """(method, variant) of every new-bowl run, checked against the registry and VARIANTS."""
+    c = config["contextual"]
+    methods = c["new_bowl_methods"] or [config["method"]["name"]]
+    for method in methods:
+        if method not in registry():
+            raise ValueError(f"config key 'contextual.new_bowl_methods' has unknown method {method!r}")
+    for variant in c["variants"]:
+        if variant not in VARIANTS:
+            raise ValueError(f"config key 'contextual.variants' has {variant!r}; choose from {list(VARIANTS)}")
+    return [(method, variant) for method in methods for variant in c["variants"]]
+
+
+def run_label(config: dict, method: str, variant: str) -> str:
+    """A new-bowl run's name in the table: the variant, after the method unless it is ``method.name``."""
+    return variant if method == config["method"]["name"] else f"{method} {variant}"
+
+
 def learn(config: dict, bowl, directory: Path, seed: int, executions: int, warm_start=(), hint=False,
-          stop: float | None = None) -> dict:
-    """One run on ``bowl`` until ``stop`` (default ``stop_distance``) or ``executions``; its
-    result.json. An interrupted run is resumed where it stopped."""
+          stop: float | None = None, method: str | None = None) -> dict:
+    """One run of ``method`` (default ``method.name``) on ``bowl`` until ``stop`` (default
+    ``stop_distance``) or ``executions``; its result.json. An interrupted run is resumed."""
     result_file = directory / "result.json"
     if result_file.exists():
         return json.loads(result_file.read_text())
     m = config["method"]
+    method = method or m["name"]
     stop = config["contextual"]["stop_distance"] if stop is None else stop
     task = FeedingTask(bowl=bowl)
 
@@ -72,9 +94,9 @@ def learn(config: dict, bowl, directory: Path, seed: int, executions: int, warm_
 
     start = time.time()
     try:
-        optimize(task, load_demos(config, task), m["name"], executions - m["n_seed"], m["n_seed"], seed,
+        optimize(task, load_demos(config, task), method, executions - m["n_seed"], m["n_seed"], seed,
                  directory=directory, n_basis=m["n_basis"], progress=False, callback=until_close,
-                 warm_start=[str(d) for d in warm_start], via_point_hint=hint, **method_options(config))
+                 warm_start=[str(d) for d in warm_start], via_point_hint=hint, **m[config_section(method)])
     except StopRun:
         pass
     entries = [json.loads(line) for line in (directory / "rollouts.jsonl").read_text().splitlines()]
@@ -102,19 +124,21 @@ def walking(config: dict, out: Path, seed: int) -> list[dict]:
 
 def jobs(config: dict, out: Path) -> list[tuple[str, tuple, list[str]]]:
     """(name, call, names it waits for), in the order they are started."""
-    c = config["contextual"]
+    c, m = config["contextual"], config["method"]
     earlier = [(f"earlier{k}", ("learn", bowl, str(out / "earlier" / f"bowl{k}"), 100 + k,
-                                config["method"]["n_seed"] + c["earlier_budget"], (), False), [])
+                                m["n_seed"] + c["earlier_budget"], (), False, m["name"]), [])
                for k, bowl in enumerate(c["earlier_bowls"])]
     earlier_dirs = [str(out / "earlier" / f"bowl{k}") for k in range(len(c["earlier_bowls"]))]
     new = {v: [] for v in VARIANTS}
     for seed, bowl in zip(config["sweep"]["seeds"], new_bowls(config)):
-        for variant in VARIANTS:
+        for method, variant in methods_and_variants(config):
             warm = earlier_dirs if variant != "scratch" else ()
             executions = c["scratch_executions"] if variant == "scratch" else c["warm_executions"]
-            call = ("learn", bowl, str(out / "new" / variant / f"seed{seed}"), seed, executions, tuple(warm),
-                    variant == "warm+hint")
-            new[variant].append((f"{variant}/seed{seed}", call, [name for name, _, _ in earlier] if warm else []))
+            folder = out / "new" if method == config["method"]["name"] else out / "new" / method
+            call = ("learn", bowl, str(folder / variant / f"seed{seed}"), seed, executions, tuple(warm),
+                    variant == "warm+hint", method)
+            new[variant].append((f"{run_label(config, method, variant)}/seed{seed}", call,
+                                 [name for name, _, _ in earlier] if warm else []))
     walks = [(f"walking/seed{s}", ("walking", str(out), s), []) for s in c["walking_seeds"]]
     return earlier + new["warm+hint"] + new["warm"] + walks[:1] + new["scratch"] + walks[1:]
 
@@ -138,8 +162,8 @@ def _run(config: dict, call: tuple):
     kind, *args = call
     if kind == "walking":
         return walking(config, Path(args[0]), args[1])
-    bowl, directory, seed, executions, warm, hint = args
-    return learn(config, bowl, Path(directory), seed, executions, [Path(d) for d in warm], hint)
+    bowl, directory, seed, executions, warm, hint, method = args
+    return learn(config, bowl, Path(directory), seed, executions, [Path(d) for d in warm], hint, method=method)
 
 
 def run_all(config: dict, out: Path) -> dict:
@@ -173,9 +197,10 @@ def report(config: dict, out: Path, done: dict) -> str:
     import matplotlib.pyplot as plt
 
     seeds = config["sweep"]["seeds"]
+    labels = [run_label(config, method, variant) for method, variant in methods_and_variants(config)]
     rows = ["| run | runs | median executions to 1 cm | median executions to 3 mm | median first execution (mm) "
             "| median best (mm) | median seed trials |", "|" + "---|" * 7]
-    for variant in VARIANTS:
+    for variant in labels:
         results = [done[f"{variant}/seed{s}"] for s in seeds if f"{variant}/seed{s}" in done]
         if not results:
             continue
@@ -198,14 +223,14 @@ def report(config: dict, out: Path, done: dict) -> str:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), sharey=True)
     for ax, key, label in ((axes[0], "to_1cm", "1 cm"), (axes[1], "to_3mm", "3 mm")):
-        for i, variant in enumerate(VARIANTS):
+        for i, variant in enumerate(labels):
             results = [done[f"{variant}/seed{s}"] for s in seeds if f"{variant}/seed{s}" in done]
             jitter = [i + 0.25 * (k / max(len(results) - 1, 1) - 0.5) for k in range(len(results))]
             for r, y in zip(results, jitter):
                 reached = r[key] is not None
                 ax.scatter(r[key] if reached else r["executions"] + 1, y, s=22, color=f"C{i}",
                            marker="o" if reached else "x")
-        ax.set_yticks(range(len(VARIANTS)), VARIANTS)
+        ax.set_yticks(range(len(labels)), labels)
         ax.set_xlabel(f"executions to {label} (x: not reached in the run's executions)")
     fig.suptitle("A new bowl 2-6 cm from three earlier ones: one point per seed")
     fig.tight_layout()

@@ -30,6 +30,8 @@ contextual:
   scratch_executions: 50
   warm_executions: 20
   stop_distance: 0.003
+  new_bowl_methods: [mi-gplvm]  # learn the new bowls; e.g. [mi-gplvm, mi-gplvm-adaptive]
+  variants: [scratch, warm, warm+hint]
   # 4 cm steps around a circle of radius 4 cm about the demos' bowl
   walking_bowls: [[0.590, 0.050, 0.02], [0.570, 0.085, 0.02], [0.530, 0.085, 0.02],
                   [0.510, 0.050, 0.02], [0.530, 0.015, 0.02], [0.570, 0.015, 0.02]]
