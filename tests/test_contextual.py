@@ -1,18 +1,21 @@
 """Contexts recorded with every trial, warm start from earlier runs, the via-point hint."""
 
 import csv
+import io
 import json
 
 import pytest
 import torch
 
-from torchlatent import BayesianOptimizer, Study, optimize
-from torchlatent.contextual import ContextualOptimizer
+from torchlatent import BayesianOptimizer, Study, make_method, optimize
+from torchlatent.contextual import ContextualOptimizer, read_earlier_runs, warm_start_methods
+from torchlatent.demos import DemoSet
 from torchlatent.experiments.config import ConfigError, load_config
 from torchlatent.tasks import PointReachTask
 
 F64 = torch.float64
 SMALL = {"n_seed": 3, "n_basis": 5, "latent_dim": 2, "progress": False}
+ADAPTIVE = {"refit_every": 3, "refit_iter": 10}  # refits within a few tells
 
 
 class ContextReach(PointReachTask):
@@ -96,7 +99,8 @@ def test_incompatible_runs_and_methods_are_refused(tmp_path, demos):
         optimize(PointReachTask(), demos, budget=1, warm_start=[tmp_path / "basis7"], **SMALL)
     with pytest.raises(ValueError, match="lists the run's own directory"):
         optimize(task, demos, budget=1, directory=tmp_path / "self", warm_start=[tmp_path / "self"], **SMALL)
-    with pytest.raises(ValueError, match="method 'reps' cannot use warm_start"):
+    assert warm_start_methods() == ["gplvm", "mi-gplvm", "mi-gplvm-adaptive"]
+    with pytest.raises(ValueError, match="method 'reps' cannot use warm_start .*: gplvm, mi-gplvm, mi-gplvm-adapt"):
         optimize(task, demos, "reps", budget=1, n_seed=3, n_basis=5, progress=False, via_point_hint=True)
     with pytest.raises(ValueError, match="offers no via-points"):
         optimize(PointReachTask(), demos, budget=1, via_point_hint=True, **SMALL)
@@ -167,3 +171,105 @@ def test_contextual_optimizer_suggests_at_the_current_context_and_restores_exact
     assert float(bo.relevance()) > 0.5
     with pytest.raises(ValueError, match=r"contexts must have shape \(2, 1\)"):
         bo.observe(X[:2], R[:2], contexts=torch.zeros(2, 3))
+
+
+# ---------------------------------------------------------------------- mi-gplvm-adaptive
+NEW = (0.5, 0.01, 0.0)  # the new context, 2-3 cm from the earlier ones
+
+
+@pytest.fixture(scope="module")
+def earlier_runs(tmp_path_factory, demos):
+    """Two mi-gplvm runs (11 trials each) at contexts 2-3 cm from ``NEW``."""
+    root = tmp_path_factory.mktemp("earlier")
+    for k, target in enumerate([(0.48, 0.0, 0.0), (0.52, 0.02, 0.0)]):
+        earlier_run(root / f"early{k}", target, demos, seed=k)
+    return [root / "early0", root / "early1"]
+
+
+def test_adaptive_zero_earlier_runs_is_no_warm_start_bit_for_bit(tmp_path, demos):
+    task = ContextReach(target=NEW)
+    run = lambda **kw: optimize(task, demos, "mi-gplvm-adaptive", budget=5, seed=1, **SMALL, **ADAPTIVE, **kw)
+    plain = run()
+    assert same(records(run(warm_start=[])), records(plain))
+    Study.create(tmp_path / "empty", demos, [task.reward(d) for d in demos], n_seed=3, n_basis=5, latent_dim=2,
+                 context=task.context)  # a study with no finished trial
+    warm = run(warm_start=[tmp_path / "empty"], directory=tmp_path / "warm")
+    assert same(records(warm), records(plain))
+    assert type(Study.load(tmp_path / "warm", read_only=True).method.surrogate) is BayesianOptimizer
+
+
+def test_adaptive_warm_start_from_near_runs(tmp_path, earlier_runs, demos):
+    """Near earlier runs replace the seed trials, the hint comes first, and the surrogate models
+    -log(-R) of the earlier rollouts at their contexts next to the run's own."""
+    task = ContextReach(target=NEW)
+    history = optimize(task, demos, "mi-gplvm-adaptive", budget=4, seed=2, warm_start=earlier_runs,
+                       via_point_hint=True, directory=tmp_path / "warm", **SMALL, **ADAPTIVE)
+    assert [r.phase for r in history.records] == ["hint"] + ["search"] * 6
+    surrogate = Study.load(tmp_path / "warm", read_only=True).method.surrogate
+    earlier = read_earlier_runs(earlier_runs, 5, 3, task.context)
+    assert isinstance(surrogate, ContextualOptimizer) and surrogate.train_X.shape[0] == 2 * 11 + 7
+    assert torch.equal(surrogate.train_C[:22], earlier.contexts)
+    assert torch.equal(surrogate.train_R[:22], -torch.log(-earlier.rewards))
+    own = torch.tensor([r.reward for r in history.records], dtype=F64)
+    assert torch.equal(surrogate.train_R[22:], -torch.log(-own)) and (surrogate.train_C[22:] == task.context).all()
+
+
+def adaptive(demos, earlier_runs, seed=0):
+    """A warm-started mi-gplvm-adaptive (refit every 3 tells) on ``NEW``, its task and demo set."""
+    task = ContextReach(target=NEW)
+    data = DemoSet.from_task(task, demos, n_basis=5)
+    method = make_method("mi-gplvm-adaptive", data.weights, data.rewards, seed=seed, n_seed=3, latent_dim=2,
+                         **ADAPTIVE)
+    earlier = read_earlier_runs(earlier_runs, 5, 3, task.context, context_scale=0.05)
+    return method, earlier, task, data
+
+
+def drive(method, task, data, n):
+    seen = []
+    for _ in range(n):
+        [p] = method.ask()
+        reward = task.rollout(data.promp.trajectory(p.weights, data.n_steps)).reward
+        method.tell([p], [reward])
+        seen.append((p.weights, reward))
+    return seen
+
+
+def test_adaptive_refit_carries_the_earlier_runs_into_the_new_space(earlier_runs, demos):
+    method, earlier, task, data = adaptive(demos, earlier_runs)
+    method.warm_start(earlier)
+    M = earlier.n_rollouts
+    assert method.seed_queue.numel() == 0 and method.surrogate.train_X.shape[0] == M
+    before = method.surrogate.train_X.clone()
+    drive(method, task, data, 3)  # the third tell refits the GPLVM
+    assert method.n_fitted == 3 and method.n_since_refit == 0
+    surrogate = method.surrogate
+    assert isinstance(surrogate, ContextualOptimizer) and surrogate.train_X.shape[0] == M + 3
+    assert torch.equal(surrogate.train_X[:M], method.points_of(earlier.weights))  # projected anew ...
+    assert not torch.equal(surrogate.train_X[:M], before)  # ... into a space that moved
+    assert torch.equal(surrogate.train_C[:M], earlier.contexts)
+    box = method._search_box()
+    assert (box[0] >= method.box[0] - 1e-12).all() and (box[1] <= method.box[1] + 1e-12).all()
+    assert (box[1] - box[0] < method.box[1] - method.box[0]).any()  # a trust region inside the box
+
+
+def test_adaptive_warm_started_state_round_trip_mid_run(earlier_runs, demos):
+    method, earlier, task, data = adaptive(demos, earlier_runs)
+    method.warm_start(earlier)
+    reference = drive(method, task, data, 6)
+    first, _, _, _ = adaptive(demos, earlier_runs)
+    first.warm_start(earlier)
+    head = drive(first, task, data, 4)  # a refit after 3
+    [pending] = first.ask()
+    buffer = io.BytesIO()
+    torch.save(first.state_dict(), buffer)
+    buffer.seek(0)
+    second, _, _, _ = adaptive(demos, earlier_runs)  # not warm-started: the state brings it all
+    second.load_state_dict(torch.load(buffer, weights_only=True))
+    assert isinstance(second.surrogate, ContextualOptimizer) and torch.equal(second.earlier.weights, earlier.weights)
+    [again] = list(second.pending.values())
+    assert torch.equal(again.weights, pending.weights)
+    reward = task.rollout(data.promp.trajectory(again.weights, data.n_steps)).reward
+    second.tell([again], [reward])
+    tail = drive(second, task, data, 1)  # the second refit, after the reload
+    for (w, r), (w_ref, r_ref) in zip(head + [(again.weights, reward)] + tail, reference, strict=True):
+        assert torch.equal(w, w_ref) and r == r_ref
