@@ -237,7 +237,23 @@ class GPLVM(gpytorch.Module):
             raise RuntimeError("the GPLVM is not fitted: call fit first")
 
 
-class MIGPLVM:
+class LatentBox:
+    """The latent points of a fitted model's GPLVM ``self.gp`` and the box that holds them."""
+
+    @property
+    def latent(self) -> torch.Tensor:
+        """MAP latent points X: (N, Q)."""
+        self._require_fit()
+        return self.gp.latent
+
+    @property
+    def bounds(self) -> torch.Tensor:
+        """Omega_X, the smallest axis-aligned box holding the latent points: (2, Q)."""
+        X = self.latent
+        return torch.stack([X.min(0).values, X.max(0).values])
+
+
+class MIGPLVM(LatentBox):
     """GPLVM on MI-weighted ProMP weights (Eqs. 15-17): fit, latent box, decoding, projection.
 
     Args:
@@ -312,18 +328,6 @@ class MIGPLVM:
     def factors(self) -> torch.Tensor:
         """(D,) the column weights f of Y_MI."""
         return self.transform.factors
-
-    @property
-    def latent(self) -> torch.Tensor:
-        """MAP latent points X: (N, Q)."""
-        self._require_fit()
-        return self.gp.latent
-
-    @property
-    def bounds(self) -> torch.Tensor:
-        """Omega_X, the smallest axis-aligned box holding the latent points: (2, Q)."""
-        X = self.latent
-        return torch.stack([X.min(0).values, X.max(0).values])
 
     def decode(self, X) -> torch.Tensor:
         """Predictive-mean weights of latent points (Eqs. 5-6), in the units of W.

@@ -18,13 +18,13 @@ import math
 import torch
 
 from ._checks import DTYPE, as_tensor, check_choice
-from .gplvm import GPLVM
+from .gplvm import GPLVM, LatentBox
 from .weighting import MIWeighting
 
 REWARD_TARGETS = ("reward", "score")
 
 
-class SupervisedGPLVM:
+class SupervisedGPLVM(LatentBox):
     """GPLVM on ProMP weights and their reward (module docstring): fit, latent box, decoding, projection.
 
     Args:
@@ -86,18 +86,6 @@ class SupervisedGPLVM:
         self.gp.fit(self.targets(W, R), column_weights)
         self._fitted = True
         return self
-
-    @property
-    def latent(self) -> torch.Tensor:
-        """MAP latent points X: (N, Q)."""
-        self._require_fit()
-        return self.gp.latent
-
-    @property
-    def bounds(self) -> torch.Tensor:
-        """Omega_X, the smallest axis-aligned box holding the latent points: (2, Q)."""
-        X = self.latent
-        return torch.stack([X.min(0).values, X.max(0).values])
 
     def decode(self, X) -> torch.Tensor:
         """Predictive-mean weights (M, D) of latent points X (M, Q) (Eqs. 5-6), in the units of W."""
