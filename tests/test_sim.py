@@ -174,18 +174,15 @@ def test_render_scene_to_png(tmp_path):
 
 @pytest.mark.parametrize("robot", ["wam", "panda"])
 def test_shipped_demos_are_regenerated(robot):
-    """The Panda's bit for bit. The WAM's were written by the earlier per-step Python control loop,
-    which rounds differently from stepping in MuJoCo: kept (the main job's results rest on them),
-    they are reproduced to 1e-14 rad."""
+    """Reproduced to 1e-14 rad. The Panda's were written by stepping in MuJoCo 4.0.1 (bit for bit
+    there; MuJoCo 4.1.0 rounds differently, 1.3e-15 rad), the WAM's by the earlier per-step Python
+    control loop; both kept, since the main job's results rest on them."""
     from torchlatent.tasks.feeding import DEFAULT_DEMOS
 
     with np.load(DEFAULT_DEMOS[robot]) as archive:
         shipped = torch.from_numpy(archive["joints"])
     regenerated = FeedingTask(space="joint", robot=robot).demonstrations(50)
-    if robot == "panda":
-        assert torch.equal(regenerated, shipped)
-    else:
-        assert (regenerated - shipped).abs().max() < 1e-14
+    assert (regenerated - shipped).abs().max() < 1e-14
 
 
 def test_render_video_to_mp4(tmp_path):
