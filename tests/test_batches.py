@@ -32,6 +32,16 @@ def test_a_batch_proposes_distinct_points(batched):
     assert torch.pdist(batch).min() > 1e-6
 
 
+def test_pure_exploration_batches_through_the_method(tmp_path):
+    history = optimize(TASK, DEMOS, "mi-gplvm", budget=6, batch_size=3, batch_acquisition="pure-exploration",
+                       directory=tmp_path / "run", **LATENT)
+    assert history.surrogate.batch == "pure-exploration"
+    batch = torch.stack([r.latent for r in history.records[6:9]])
+    assert torch.pdist(batch).min() > 1e-3
+    config = point_reach_config(tmp_path, "configured", "method.mi_gplvm.batch_acquisition=pure-exploration")
+    assert config["method"]["mi_gplvm"]["batch_acquisition"] == "pure-exploration"
+
+
 def test_workers_give_the_same_history(batched):
     assert rows(optimize(TASK, DEMOS, "mi-gplvm", budget=6, batch_size=3, workers=2, **LATENT)) == rows(batched)
 
@@ -170,6 +180,7 @@ def test_config_passes_batch_size_and_workers(tmp_path, monkeypatch):
     ("task.workers=0", "'task.workers' must be >= 1"),
     ("method.batch_size=two", "'method.batch_size' must be a int"),
     ("method.mi_gplvm.surrogate_refit_every=0", "option 'surrogate_refit_every' must be >= 1"),
+    ("method.mi_gplvm.batch_acquisition=spread", "batch_acquisition"),
 ])
 def test_bad_batch_config(tmp_path, override, match):
     with pytest.raises(ConfigError, match=match):

@@ -79,3 +79,56 @@ def test_surrogate_and_acquisition_options(surrogate, acquisition):
     assert torch.equal(restored.suggest(), x)
     with pytest.raises(ValueError, match="surrogate"):
         BayesianOptimizer(bounds, surrogate="rf")
+
+
+def pure_exploration_optimizer(kappa=1.0):
+    X, R = quadratic_data(n=10)
+    bo = BayesianOptimizer(torch.tensor([[-1.0, -1.0], [1.0, 1.0]], dtype=torch.float64), kappa=kappa, seed=4,
+                           batch="pure-exploration")
+    bo.observe(X, R)
+    return bo
+
+
+def test_pure_exploration_batch_starts_at_the_ucb_point_and_stays_in_the_relevant_region():
+    bo = pure_exploration_optimizer()
+    batch = bo.suggest(4)
+    assert batch.shape == (4, 2) and (batch.abs() <= 1).all()
+    assert torch.equal(batch[0], bo.suggest(1)[0])  # the first point is the plain UCB argmax
+    assert torch.pdist(batch).min() > 0.05  # the later points spread out
+    mean, std = bo.predict(batch)
+    train_mean, train_std = bo.predict(bo.train_X)
+    assert (mean + std >= (train_mean - train_std).max() - 1e-3).all()  # UCB >= the best lower bound
+    again = BayesianOptimizer.from_state(bo.state())
+    assert again.batch == "pure-exploration" and torch.equal(again.suggest(4), batch)
+
+
+def test_pure_exploration_conditions_on_the_batch_with_observation_noise():
+    """The fantasy model's variance is the closed-form update of the posterior on the given points:
+    S(x | G) = S(x, x) - S(x, G) (S(G, G) + noise I)^-1 S(G, x)."""
+    bo = pure_exploration_optimizer()
+    model = bo.fit()
+    from botorch.sampling import SobolQMCNormalSampler
+
+    G = torch.tensor([[0.2, 0.1], [-0.5, 0.7]], dtype=torch.float64)
+    x = torch.tensor([[0.3, 0.0], [-0.4, 0.6], [0.9, -0.9]], dtype=torch.float64)
+    fantasy = model.fantasize(G, SobolQMCNormalSampler(torch.Size([1]), seed=0))
+    with torch.no_grad():
+        S = model.posterior(torch.cat([x, G])).mvn.covariance_matrix
+        noise = model.likelihood.noise * model.outcome_transform.stdvs.squeeze() ** 2
+        n = x.shape[0]
+        expected = S[:n, :n] - S[:n, n:] @ torch.linalg.solve(S[n:, n:] + noise * torch.eye(2, dtype=S.dtype),
+                                                              S[n:, :n])
+        got = fantasy.posterior(x).variance.reshape(-1)
+    assert torch.allclose(got, expected.diagonal(), rtol=1e-6, atol=1e-12)
+
+
+def test_pure_exploration_options():
+    bounds = torch.tensor([[0.0], [1.0]])
+    with pytest.raises(ValueError, match="batch"):
+        BayesianOptimizer(bounds, batch="spread")
+    with pytest.raises(ValueError, match="needs acquisition='ucb'"):
+        BayesianOptimizer(bounds, batch="pure-exploration", acquisition="logei")
+    bo = pure_exploration_optimizer()
+    pending = bo.suggest(1)
+    batch = bo.suggest(2, pending=pending)  # with points pending, every point is an exploration point
+    assert batch.shape == (2, 2) and torch.cdist(batch, pending).min() > 0.05

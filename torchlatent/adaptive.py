@@ -188,7 +188,8 @@ class AdaptiveMIGPLVM(Method):
             hull = torch.stack([torch.minimum(box[0], carried.min(0).values),
                                 torch.maximum(box[1], carried.max(0).values)])
         if self.earlier is None:
-            self.surrogate = BayesianOptimizer(hull, kappa=self.options["kappa"], seed=self.seed)
+            self.surrogate = BayesianOptimizer(hull, kappa=self.options["kappa"], seed=self.seed,
+                                               batch=self.options["batch_acquisition"])
         else:
             self.surrogate = ContextualOptimizer(hull, self.earlier.context, self.earlier.context_scale,
                                                  kappa=self.options["kappa"], seed=self.seed)

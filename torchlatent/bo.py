@@ -6,6 +6,13 @@ for the latent methods, the demonstrations' weight box for ``bo-full``. BoTorch'
 ``UpperConfidenceBound`` takes ``beta = kappa**2``; ``acquisition="logei"`` (log expected
 improvement) is an option.
 
+Batches (q > 1 points, or points still pending): ``batch="greedy"`` (default) picks them one
+after the other with qUCB / qLogEI, each given the earlier ones as ``X_pending``;
+``batch="pure-exploration"`` is GP-UCB-PE (Contal, Buffoni, Robicquet & Vayatis 2013, Alg. 1):
+the first point is the UCB argmax, the others maximise the posterior standard deviation given
+the batch's earlier (and pending) points, within the region where UCB >= the best lower bound
+mu - kappa sigma of the observations, so that a batch spreads over the points worth trying.
+
 Hyperparameters: with ``refit_every=1`` (default) every fit starts from BoTorch's defaults;
 with ``refit_every=k`` only every k-th observation count does, and the fits in between start
 L-BFGS from the previous fit's hyperparameters (warm start: several times cheaper at hundreds
@@ -18,6 +25,7 @@ import warnings
 
 import torch
 from botorch.acquisition import (
+    AcquisitionFunction,
     LogExpectedImprovement,
     UpperConfidenceBound,
     qLogExpectedImprovement,
@@ -27,12 +35,15 @@ from botorch.fit import fit_gpytorch_mll, get_fitted_map_saas_model
 from botorch.models import SingleTaskGP
 from botorch.models.transforms import Normalize, Standardize
 from botorch.optim import optimize_acqf
+from botorch.sampling import SobolQMCNormalSampler
+from botorch.utils.transforms import t_batch_mode_transform
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
 from ._checks import DTYPE, as_tensor, check_choice, check_positive_int
 
 ACQUISITIONS = ("ucb", "logei")
 SURROGATES = ("gp", "saas-map")
+BATCHES = ("greedy", "pure-exploration")
 
 
 class BayesianOptimizer:
@@ -48,6 +59,8 @@ class BayesianOptimizer:
             MAP fit of the sparse axis-aligned subspace prior, for many input dimensions).
         refit_every: fit the hyperparameters from the defaults once at least this many
             observations came since the last such fit, warm-started in between (``"gp"`` only).
+        batch: ``"greedy"`` (sequential qUCB / qLogEI) or ``"pure-exploration"`` (GP-UCB-PE,
+            ``acquisition="ucb"`` only): how q > 1 points, or points beside pending ones, are chosen.
 
     Example:
         >>> bo = BayesianOptimizer(gplvm.bounds, kappa=1.0)
@@ -56,7 +69,8 @@ class BayesianOptimizer:
     """
 
     def __init__(self, bounds, kappa: float = 1.0, num_restarts: int = 8, raw_samples: int = 256, seed: int = 0,
-                 acquisition: str = "ucb", surrogate: str = "gp", refit_every: int = 1):
+                 acquisition: str = "ucb", surrogate: str = "gp", refit_every: int = 1,
+                 batch: str = "greedy"):
         bounds = bounds if torch.is_tensor(bounds) else getattr(bounds, "bounds", bounds)
         bounds = as_tensor(bounds, "bounds", ndim=2)
         if bounds.shape[0] != 2 or not (bounds[1] >= bounds[0]).all():
@@ -76,6 +90,9 @@ class BayesianOptimizer:
         self.refit_every = check_positive_int(refit_every, "refit_every")
         if self.refit_every > 1 and self.surrogate != "gp":
             raise ValueError(f"refit_every > 1 needs surrogate='gp', got surrogate={self.surrogate!r}")
+        self.batch = check_choice(batch, "batch", BATCHES)
+        if self.batch == "pure-exploration" and self.acquisition != "ucb":
+            raise ValueError(f"batch='pure-exploration' needs acquisition='ucb', got {self.acquisition!r}")
         q = self.bounds.shape[1]
         self.train_X = torch.empty(0, q, dtype=DTYPE)
         self.train_R = torch.empty(0, dtype=DTYPE)
@@ -151,19 +168,33 @@ class BayesianOptimizer:
         seed = self.seed + self.train_X.shape[0]
         with torch.random.fork_rng():
             torch.manual_seed(seed)  # also seeds the Monte-Carlo sampler of qUCB / qLogEI
+            if joint and self.batch == "pure-exploration":
+                return self._pure_exploration_batch(model, q, pending, box, seed)
             acq = self._acquisition(model, joint)
             if pending is not None:
                 acq.set_X_pending(pending)
-            candidates, _ = optimize_acqf(
-                acq,
-                bounds=box,
-                q=q,
-                num_restarts=self.num_restarts,
-                raw_samples=self.raw_samples,
-                options={"seed": seed},
-                sequential=q > 1,
-            )
+            return self._maximise(acq, box, q, seed)
+
+    def _maximise(self, acq, box: torch.Tensor, q: int, seed: int) -> torch.Tensor:
+        candidates, _ = optimize_acqf(acq, bounds=box, q=q, num_restarts=self.num_restarts,
+                                      raw_samples=self.raw_samples, options={"seed": seed}, sequential=q > 1)
         return candidates.detach().clamp(box[0], box[1])
+
+    def _pure_exploration_batch(self, model, q: int, pending, box: torch.Tensor, seed: int) -> torch.Tensor:
+        """GP-UCB-PE: the UCB argmax (unless points are pending), then q - 1 (or q) points of
+        largest standard deviation given the earlier ones, inside the relevant region (q, Q)."""
+        beta = self.kappa**2
+        chosen = [] if pending is not None else [self._maximise(UpperConfidenceBound(model, beta=beta), box, 1, seed)]
+        with torch.no_grad():
+            post = model.posterior(self.train_X)
+            best_lower = (post.mean.squeeze(-1) - self.kappa * post.variance.clamp_min(0).sqrt().squeeze(-1)).max()
+        scale = self.train_R.std().clamp_min(1e-12)
+        while len(chosen) < q:
+            given = torch.cat(([pending] if pending is not None else []) + chosen)
+            fantasy = model.fantasize(given, SobolQMCNormalSampler(torch.Size([1]), seed=seed))
+            acq = _RegionStandardDeviation(model, fantasy, self.kappa, best_lower, scale)
+            chosen.append(self._maximise(acq, box, 1, seed + len(chosen)))
+        return torch.cat(chosen)
 
     def _sub_box(self, bounds) -> torch.Tensor:
         bounds = as_tensor(bounds, "bounds", ndim=2)
@@ -183,7 +214,7 @@ class BayesianOptimizer:
         """Settings and observations; :meth:`from_state` rebuilds an identical optimiser."""
         return {"bounds": self.bounds, "kappa": self.kappa, "num_restarts": self.num_restarts,
                 "raw_samples": self.raw_samples, "seed": self.seed, "acquisition": self.acquisition,
-                "surrogate": self.surrogate, "refit_every": self.refit_every,
+                "surrogate": self.surrogate, "refit_every": self.refit_every, "batch": self.batch,
                 "train_X": self.train_X, "train_R": self.train_R, "hyperparameters": dict(self.hyperparameters),
                 "n_fitted": self.n_fitted, "n_full_fit": self.n_full_fit}
 
@@ -198,7 +229,8 @@ class BayesianOptimizer:
             return ContextualOptimizer.from_state(state)
         bo = cls(state["bounds"], kappa=state["kappa"], num_restarts=state["num_restarts"],
                  raw_samples=state["raw_samples"], seed=state["seed"], acquisition=state["acquisition"],
-                 surrogate=state["surrogate"], refit_every=state.get("refit_every", 1))
+                 surrogate=state["surrogate"], refit_every=state.get("refit_every", 1),
+                 batch=state.get("batch", "greedy"))
         bo.bounds = state["bounds"]
         if state["train_X"].shape[0]:
             bo.observe(state["train_X"], state["train_R"])
@@ -213,3 +245,23 @@ class BayesianOptimizer:
         with torch.no_grad():
             post = model.posterior(X)
         return post.mean.squeeze(-1), post.variance.clamp_min(0).sqrt().squeeze(-1)
+
+
+class _RegionStandardDeviation(AcquisitionFunction):
+    """The posterior standard deviation of ``fantasy`` (the surrogate conditioned on a batch's
+    earlier points; it does not depend on their fantasised rewards), less a penalty where the
+    surrogate's UCB falls short of ``threshold`` (GP-UCB-PE's relevant region): both in units of
+    ``scale``, the penalty 10 softplus(10 shortfall) / 10, a smooth hinge."""
+
+    def __init__(self, model, fantasy, kappa: float, threshold: torch.Tensor, scale: torch.Tensor):
+        super().__init__(model)
+        self.fantasy, self.kappa, self.threshold, self.scale = fantasy, kappa, threshold, scale
+
+    @t_batch_mode_transform(expected_q=1)
+    def forward(self, X: torch.Tensor) -> torch.Tensor:
+        """(b,) values of (b, 1, Q) points."""
+        post = self.model.posterior(X)
+        ucb = post.mean.reshape(-1) + self.kappa * post.variance.clamp_min(1e-12).sqrt().reshape(-1)
+        sigma = self.fantasy.posterior(X).variance.clamp_min(1e-12).sqrt().reshape(-1)
+        shortfall = (self.threshold - ucb) / self.scale
+        return sigma / self.scale - torch.nn.functional.softplus(shortfall, beta=10.0)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 
 from ._checks import DTYPE
-from .bo import BayesianOptimizer
+from .bo import BATCHES, BayesianOptimizer
 from .contextual import RELEVANCE, ContextualOptimizer, WarmStart
 from .gplvm import MIGPLVM
 from .method import Proposal, SeededSurrogateMethod, register
@@ -26,7 +26,9 @@ class MIGPLVMUCB(SeededSurrogateMethod):
     (``sqrt``: Eq. 15, default; ``linear``: Eq. 17 as printed), ``mi_floor``, ``mi_estimator``,
     ``mi_correction`` (:class:`torchlatent.weighting.MIWeighting`), ``surrogate_refit_every``
     (1: the surrogate's hyperparameters fitted afresh every step, the paper's; k > 1: afresh
-    every k observations and warm-started in between, :class:`torchlatent.bo.BayesianOptimizer`).
+    every k observations and warm-started in between, :class:`torchlatent.bo.BayesianOptimizer`),
+    ``batch_acquisition`` (``greedy``: sequential qUCB, default; ``pure-exploration``: GP-UCB-PE)
+    for batches of ``batch_size`` > 1.
 
     Example:
         >>> method = MIGPLVMUCB(W, R, seed=0, n_seed=10, latent_dim=4)
@@ -36,8 +38,8 @@ class MIGPLVMUCB(SeededSurrogateMethod):
 
     name = "mi-gplvm"
     OPTIONS = {"latent_dim": 4, "kappa": 1.0, "weighting": "sqrt", "mi_floor": 0.05, "mi_estimator": "binned",
-               "mi_correction": "permutation", "surrogate_refit_every": 1}
-    CHOICES = {"weighting": ("sqrt", "linear"), "mi_estimator": ESTIMATORS,
+               "mi_correction": "permutation", "surrogate_refit_every": 1, "batch_acquisition": "greedy"}
+    CHOICES = {"weighting": ("sqrt", "linear"), "mi_estimator": ESTIMATORS, "batch_acquisition": BATCHES,
                "mi_correction": tuple(c or "none" for c in CORRECTIONS)}
 
     supports_warm_start = True
@@ -107,7 +109,8 @@ class MIGPLVMUCB(SeededSurrogateMethod):
         """The reward surrogate over Omega_X with its observations."""
         if self._surrogate is None:
             self._surrogate = BayesianOptimizer(self.gplvm.bounds, kappa=self.options["kappa"], seed=self.seed,
-                                                refit_every=self.options["surrogate_refit_every"])
+                                                refit_every=self.options["surrogate_refit_every"],
+                                                batch=self.options["batch_acquisition"])
         return self._surrogate
 
     def _seed_point(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
