@@ -4,6 +4,7 @@ import sys
 
 import pytest
 import torch
+from driving import drive, reward_of
 
 from torchlatent import make_method, registry
 from torchlatent.adaptive import rank_weights
@@ -21,20 +22,6 @@ def setting():
     task = PointReachTask(target=(0.5, 0.0, -0.03))  # below every demo's lowest point
     data = DemoSet.from_task(PointReachTask(), PointReachTask().demonstrations(16, n_steps=40, seed=0), n_basis=5)
     return task, data
-
-
-def reward_of(task, data, weights):
-    return task.rollout(data.promp.trajectory(weights, data.n_steps)).reward
-
-
-def drive(method, task, data, n, batch=1):
-    """n proposals asked in batches of ``batch`` and told; returns the proposals."""
-    made = []
-    while len(made) < n:
-        proposals = method.ask(min(batch, n - len(made)))
-        method.tell(proposals, [reward_of(task, data, p.weights) for p in proposals])
-        made += proposals
-    return made
 
 
 def test_registered_with_its_options():

@@ -2,6 +2,7 @@ import io
 
 import pytest
 import torch
+from driving import drive, reward_of
 
 from torchlatent import make_method, registry
 from torchlatent.demos import DemoSet
@@ -13,19 +14,6 @@ from torchlatent.tasks import PointReachTask
 def setting():
     task = PointReachTask()
     return task, DemoSet.from_task(task, task.demonstrations(12, n_steps=40, seed=0), n_basis=4)
-
-
-def reward_of(task, data, weights):
-    return task.rollout(data.promp.trajectory(weights, data.n_steps)).reward
-
-
-def drive(method, task, data, n, batch=1):
-    made = []
-    while len(made) < n:
-        proposals = method.ask(min(batch, n - len(made)))
-        method.tell(proposals, [reward_of(task, data, p.weights) for p in proposals])
-        made += proposals
-    return made
 
 
 def test_registered_with_a_config_section():
