@@ -85,6 +85,7 @@ def test_same_seed_same_result():
         (torch.zeros(10, 2), torch.arange(10.0), {"estimator": "knn", "k": 10},
          "k must be smaller than the number of samples 10, got 10"),
         (torch.zeros(10, 2), torch.arange(10.0), {"bins": 2.5}, "bins must be an integer >= 2, got 2.5"),
+        (torch.zeros(10, 2), torch.arange(10.0), {"n_permutations": 0}, "n_permutations must be >= 1, got 0"),
     ],
 )
 def test_bad_input(W, R, kwargs, match):

@@ -89,6 +89,8 @@ def mutual_information(
     check_choice(estimator, "estimator", ESTIMATORS)
     check_choice(correction, "correction", CORRECTIONS)
     check_choice(binning, "binning", BINNINGS)
+    if correction == "permutation":
+        n_permutations = check_positive_int(n_permutations, "n_permutations")
     if R.max() == R.min():
         return torch.zeros(W.shape[1], dtype=DTYPE)
     if estimator == "binned":
