@@ -207,8 +207,8 @@ class _KSGMI:
 
     For each sample i, eps_i is the max-norm distance to its k-th neighbour in the joint space
     (w_d, r) (one KD-tree per column), and n_w, n_R count the other samples strictly closer than
-    eps_i in each marginal (binary search in the sorted marginal, the strict inequality evaluated
-    on the same float64 differences |w_i - w_j| as a dense distance matrix would hold).
+    eps_i in each marginal (``_Marginals.count_closer``, all columns at once). psi(n + 1) is read
+    from a table of psi(1..N).
     """
 
     def __init__(self, W: torch.Tensor, R: torch.Tensor, k: int):
@@ -216,65 +216,103 @@ class _KSGMI:
         w = (W - W.mean(0)) / W.std(0).clamp_min(1e-300)
         self.w = w.T.contiguous().detach().cpu().numpy()  # (D, N)
         self.w_order = np.argsort(self.w, axis=-1)
-        self.w_marginals = [_Marginal(column) for column in np.take_along_axis(self.w, self.w_order, axis=-1)]
+        self.w_marginals = _Marginals(np.take_along_axis(self.w, self.w_order, axis=-1))
+        self.psi = torch.special.digamma(torch.arange(1, self.n + 1, dtype=DTYPE))  # psi(n + 1), n = 0..N-1
+        self.constant = (torch.special.digamma(torch.tensor(float(k), dtype=DTYPE))
+                         + torch.special.digamma(torch.tensor(float(self.n), dtype=DTYPE)))
 
     def __call__(self, permutation: torch.Tensor) -> torch.Tensor:
         R = self.R[permutation]
         r = ((R - R.mean()) / R.std()).detach().cpu().numpy()
         r_order = np.argsort(r)
-        r_marginal = _Marginal(r[r_order])
-        n_w, n_r = np.empty(self.w.shape), np.empty(self.w.shape)
+        eps = self._knn_distances(r)  # (D, N)
+        itself = eps > 0  # each sample is strictly within eps of itself unless eps = 0
+        n_w = self._in_sample_order(self.w_marginals.count_closer(np.take_along_axis(eps, self.w_order, -1)),
+                                    self.w_order) - itself
+        n_r = _Marginals(r[r_order][None]).count_closer(eps[:, r_order])
+        n_r = self._in_sample_order(n_r, np.broadcast_to(r_order, n_r.shape)) - itself
+        psi = self.psi[torch.from_numpy(n_w)] + self.psi[torch.from_numpy(n_r)]
+        return self.constant - psi.mean(-1)
+
+    def _knn_distances(self, r: np.ndarray) -> np.ndarray:
+        """(D, N) max-norm distance of each sample to its k-th neighbour in (w_d, r), one KD-tree per column."""
+        eps = np.empty(self.w.shape)
         points = np.empty((self.n, 2))
         points[:, 1] = r
-        eps = np.empty(self.n)
-        for d, (w, w_order, w_marginal) in enumerate(zip(self.w, self.w_order, self.w_marginals)):
+        for w, eps_d in zip(self.w, eps):
             points[:, 0] = w
             tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
             # the (k + 1)-th nearest sample is the k-th neighbour: the sample itself is at distance 0
-            eps[tree.indices] = tree.query(points[tree.indices], k=[self.k + 1], p=np.inf)[0][:, 0]
-            itself = eps > 0  # each sample is strictly within eps of itself unless eps = 0
-            n_w[d, w_order] = w_marginal.count_closer(eps[w_order]) - itself[w_order]
-            n_r[d, r_order] = r_marginal.count_closer(eps[r_order]) - itself[r_order]
-        digamma = torch.special.digamma
-        n_w, n_r = torch.from_numpy(n_w), torch.from_numpy(n_r)
-        k_t = torch.tensor(float(self.k), dtype=DTYPE)
-        n_t = torch.tensor(float(self.n), dtype=DTYPE)
-        return digamma(k_t) + digamma(n_t) - (digamma(n_w + 1) + digamma(n_r + 1)).mean(-1)
+            eps_d[tree.indices] = tree.query(points[tree.indices], k=[self.k + 1], p=np.inf)[0][:, 0]
+        return eps
+
+    @staticmethod
+    def _in_sample_order(counts: np.ndarray, order: np.ndarray) -> np.ndarray:
+        """Counts (D, N) given in the sorted orders (D, N) of each row, put back in sample order."""
+        out = np.empty_like(counts)
+        np.put_along_axis(out, order, counts, axis=-1)
+        return out
 
 
-class _Marginal:
-    """Sorted samples s (N,) of one variable, for counting neighbours within a radius of each."""
+class _Marginals:
+    """Sorted rows s (M, N) of one variable each, for counting neighbours within a radius of each entry.
+
+    A table of T = 2N equal-width buckets per row holds the index of the first entry at or above each
+    bucket's lower edge, so a value's position in its row is read off in O(1) up to the few entries
+    of its bucket; the exact position is then settled by comparisons.
+    """
 
     def __init__(self, ordered: np.ndarray):
-        self.s, self.starts, self.ends = ordered, _run_starts(ordered), _run_ends(ordered)
+        m, n = ordered.shape
+        offsets = np.arange(0, m * n, n)[:, None]
+        self.n, self.s = n, ordered.ravel()
+        self.starts = (_run_starts(ordered) + offsets).ravel()
+        self.ends = (_run_ends(ordered) + offsets).ravel()
+        self.buckets = 2 * n
+        self.low = ordered[:, :1]
+        span = ordered[:, -1:] - self.low
+        self.scale = np.where(span > 0, self.buckets / np.where(span > 0, span, 1.0), 0.0)  # (M, 1)
+        edges = self.low + np.arange(self.buckets + 1) / np.where(span > 0, self.scale, 1.0)
+        self.table = np.stack([np.searchsorted(row, e) for row, e in zip(ordered, edges)]) + offsets
 
     def count_closer(self, eps: np.ndarray) -> np.ndarray:
-        """(N,) number of j with |s_i - s_j| < eps_i for each i (eps in the sorted order of s).
+        """(D, N) number of j with |s_i - s_j| < eps_i in the row of each i (eps (D, N) in sorted order).
 
-        The difference is the float64 one, s_i - s_j, which is non-increasing in s_j: the j with
-        s_i - s_j < eps_i and s_i - s_j > -eps_i form a range [lo, hi) of the sorted values. A
-        binary search for s_i -/+ eps_i lands at (or next to) its ends, which are then moved run
-        by run of tied values until the exact predicate changes there.
+        M = D rows are paired with the D rows of eps, M = 1 row with all of them. The difference is
+        the float64 one, s_i - s_j, which is non-increasing in s_j: the j with s_i - s_j < eps_i and
+        s_i - s_j > -eps_i form a range [lo, hi) of the sorted row. Each end starts from the bucket
+        table's guess for s_i -/+ eps_i and is moved run by run of tied values until the exact
+        predicate changes there.
         """
-        s = self.s
-        lo = self._settle(np.searchsorted(s, s - eps, side="left"), lambda i, value: s[i] - value >= eps[i])
-        hi = self._settle(np.searchsorted(s, s + eps, side="right"), lambda i, value: s[i] - value > -eps[i])
-        return np.maximum(hi - lo, 0)
+        d, n = eps.shape
+        rows = np.arange(d)[:, None] if self.s.size > n else np.zeros((d, 1), dtype=np.int64)
+        at = (rows * n + np.arange(n)).ravel()  # flat index of each query's own entry
+        s, eps = self.s[at], eps.ravel()
+        first = np.repeat(rows.ravel() * n, n)
+        lo = self._settle(self._guess(s - eps, rows, d), first, lambda i, value: s[i] - value >= eps[i])
+        hi = self._settle(self._guess(s + eps, rows, d), first, lambda i, value: s[i] - value > -eps[i])
+        return np.maximum(hi - lo, 0).reshape(d, n)
 
-    def _settle(self, j: np.ndarray, before) -> np.ndarray:
-        """Move each guess j_i (N,) to the first index whose value fails ``before(i, value)``,
-        a predicate that is true then false along the sorted values."""
-        s, n = self.s, self.s.shape[0]
-        rows = np.flatnonzero(j > 0)
+    def _guess(self, values: np.ndarray, rows: np.ndarray, d: int) -> np.ndarray:
+        """Flat index near the first entry >= each value (D * N,) of its row, from the bucket table."""
+        values = values.reshape(d, -1)
+        bucket = np.clip((values - self.low[rows[:, 0]]) * self.scale[rows[:, 0]], 0, self.buckets)
+        return self.table[rows, bucket.astype(np.int64)].ravel()
+
+    def _settle(self, j: np.ndarray, first: np.ndarray, before) -> np.ndarray:
+        """Move each flat guess j_i to the first index of its row [first_i, first_i + N] whose value fails
+        ``before(i, value)``, a predicate that is true then false along the sorted values."""
+        s, last = self.s, first + self.n
+        rows = np.flatnonzero(j > first)
         rows = rows[~before(rows, s[j[rows] - 1])]
         while rows.size:  # the entry left of j already fails: move left by one run
             j[rows] = self.starts[j[rows] - 1]
-            rows = rows[j[rows] > 0]
+            rows = rows[j[rows] > first[rows]]
             rows = rows[~before(rows, s[j[rows] - 1])]
-        rows = np.flatnonzero(j < n)
+        rows = np.flatnonzero(j < last)
         rows = rows[before(rows, s[j[rows]])]
         while rows.size:  # the entry at j still holds: move right by one run
             j[rows] = self.ends[j[rows]]
-            rows = rows[j[rows] < n]
+            rows = rows[j[rows] < last[rows]]
             rows = rows[before(rows, s[j[rows]])]
         return j
