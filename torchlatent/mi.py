@@ -257,23 +257,24 @@ class _KSGMI:
 class _Marginals:
     """Sorted rows s (M, N) of one variable each, for counting neighbours within a radius of each entry.
 
-    A table of T = 2N equal-width buckets per row holds the index of the first entry at or above each
+    A table of T = 4N equal-width buckets per row holds the index of the first entry at or above each
     bucket's lower edge, so a value's position in its row is read off in O(1) up to the few entries
     of its bucket; the exact position is then settled by comparisons.
     """
 
     def __init__(self, ordered: np.ndarray):
         m, n = ordered.shape
-        offsets = np.arange(0, m * n, n)[:, None]
         self.n, self.s = n, ordered.ravel()
+        offsets = np.arange(0, m * n, n)[:, None]
         self.starts = (_run_starts(ordered) + offsets).ravel()
         self.ends = (_run_ends(ordered) + offsets).ravel()
-        self.buckets = 2 * n
+        self.buckets = 4 * n
         self.low = ordered[:, :1]
         span = ordered[:, -1:] - self.low
-        self.scale = np.where(span > 0, self.buckets / np.where(span > 0, span, 1.0), 0.0)  # (M, 1)
-        edges = self.low + np.arange(self.buckets + 1) / np.where(span > 0, self.scale, 1.0)
-        self.table = np.stack([np.searchsorted(row, e) for row, e in zip(ordered, edges)]) + offsets
+        self.scale = self.buckets / np.where(span > 0, span, np.inf)  # (M, 1); 0 for a constant row
+        edges = self.low + np.arange(self.buckets + 1) * (span / self.buckets)
+        self.table = (np.stack([np.searchsorted(row, e) for row, e in zip(ordered, edges)]) + offsets).ravel()
+        self.table_rows = np.arange(0, m * (self.buckets + 1), self.buckets + 1)[:, None]  # (M, 1)
 
     def count_closer(self, eps: np.ndarray) -> np.ndarray:
         """(D, N) number of j with |s_i - s_j| < eps_i in the row of each i (eps (D, N) in sorted order).
@@ -285,32 +286,27 @@ class _Marginals:
         predicate changes there.
         """
         d, n = eps.shape
-        rows = np.arange(d)[:, None] if self.s.size > n else np.zeros((d, 1), dtype=np.int64)
-        at = (rows * n + np.arange(n)).ravel()  # flat index of each query's own entry
-        s, eps = self.s[at], eps.ravel()
-        first = np.repeat(rows.ravel() * n, n)
-        lo = self._settle(self._guess(s - eps, rows, d), first, lambda i, value: s[i] - value >= eps[i])
-        hi = self._settle(self._guess(s + eps, rows, d), first, lambda i, value: s[i] - value > -eps[i])
+        rows = slice(None) if self.s.size > n else np.zeros(d, dtype=np.int64)
+        s = self.s.reshape(-1, n)[rows]  # (D, N) own value of each query
+        first = (np.arange(d) * n if self.s.size > n else np.zeros(d, dtype=np.int64))[:, None]
+        first = np.broadcast_to(first, (d, n)).ravel()
+        guess = lambda values: self.table[np.clip((values.reshape(d, n) - self.low[rows]) * self.scale[rows], 0, self.buckets)
+                                          .astype(np.int64) + self.table_rows[rows]].ravel()
+        s, eps = s.ravel(), eps.ravel()
+        lo = self._settle(guess(s - eps), first, lambda i, value: s[i] - value >= eps[i])
+        hi = self._settle(guess(s + eps), first, lambda i, value: s[i] - value > -eps[i])
         return np.maximum(hi - lo, 0).reshape(d, n)
-
-    def _guess(self, values: np.ndarray, rows: np.ndarray, d: int) -> np.ndarray:
-        """Flat index near the first entry >= each value (D * N,) of its row, from the bucket table."""
-        values = values.reshape(d, -1)
-        bucket = np.clip((values - self.low[rows[:, 0]]) * self.scale[rows[:, 0]], 0, self.buckets)
-        return self.table[rows, bucket.astype(np.int64)].ravel()
 
     def _settle(self, j: np.ndarray, first: np.ndarray, before) -> np.ndarray:
         """Move each flat guess j_i to the first index of its row [first_i, first_i + N] whose value fails
         ``before(i, value)``, a predicate that is true then false along the sorted values."""
-        s, last = self.s, first + self.n
-        rows = np.flatnonzero(j > first)
-        rows = rows[~before(rows, s[j[rows] - 1])]
+        s, last, every = self.s, first + self.n, slice(None)
+        rows = np.flatnonzero((j > first) & ~before(every, s[np.maximum(j - 1, first)]))
         while rows.size:  # the entry left of j already fails: move left by one run
             j[rows] = self.starts[j[rows] - 1]
             rows = rows[j[rows] > first[rows]]
             rows = rows[~before(rows, s[j[rows] - 1])]
-        rows = np.flatnonzero(j < last)
-        rows = rows[before(rows, s[j[rows]])]
+        rows = np.flatnonzero((j < last) & before(every, s[np.minimum(j, last - 1)]))
         while rows.size:  # the entry at j still holds: move right by one run
             j[rows] = self.ends[j[rows]]
             rows = rows[j[rows] < last[rows]]
