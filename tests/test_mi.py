@@ -310,3 +310,26 @@ def test_equal_width_bins_follow_the_range():
 def test_bad_binning():
     with pytest.raises(ValueError, match="binning must be one of"):
         mutual_information(torch.zeros(10, 2), torch.arange(10.0), binning="quantile")
+
+
+@pytest.mark.parametrize("k", [1, 3, 5])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_knn_matches_dense_max_norm_reference(k, threads):
+    # eps_i, n_w and n_R of every sample against the dense (N, N) max-norm definition, shuffles included
+    g = torch.Generator().manual_seed(20 + k)
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        for n in range(max(4, k + 1), 61, 3):
+            W = torch.randint(-3, 4, (n, 4), generator=g).double() * 0.25  # few distinct values: many ties
+            W[:, 1] = torch.randn(n, generator=g, dtype=torch.float64)
+            W[:, 2] += 1e-9 * torch.randint(0, 2, (n,), generator=g)  # near-ties
+            W[:, 3] = 2.0 if n % 2 else W[:, 3]  # a constant column
+            R = torch.randint(0, 4, (n,), generator=g).double() * 0.25 + W[:, 0]
+            R[0] = 3.0  # never constant
+            estimate = _KSGMI(W, R, k)
+            for permutation in [torch.arange(n), torch.randperm(n, generator=g), torch.randperm(n, generator=g)]:
+                expected = dense_reference(W, R[permutation], "knn", k=k)
+                assert torch.allclose(estimate(permutation), expected, rtol=0, atol=1e-12), (n, permutation)
+    finally:
+        torch.set_num_threads(previous)

@@ -32,6 +32,9 @@ by binary search in the sorted columns, memory O(D N).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from functools import partial
+
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
@@ -235,16 +238,16 @@ class _KSGMI:
         return self.constant - psi.mean(-1)
 
     def _knn_distances(self, r: np.ndarray) -> np.ndarray:
-        """(D, N) max-norm distance of each sample to its k-th neighbour in (w_d, r), one KD-tree per column."""
-        eps = np.empty(self.w.shape)
-        points = np.empty((self.n, 2))
-        points[:, 1] = r
-        for w, eps_d in zip(self.w, eps):
-            points[:, 0] = w
-            tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
-            # the (k + 1)-th nearest sample is the k-th neighbour: the sample itself is at distance 0
-            eps_d[tree.indices] = tree.query(points[tree.indices], k=[self.k + 1], p=np.inf)[0][:, 0]
-        return eps
+        """(D, N) max-norm distance of each sample to its k-th neighbour in (w_d, r), one KD-tree per column.
+
+        The columns are shared out over ``torch.get_num_threads()`` threads (cKDTree releases the GIL).
+        """
+        column = partial(_knn_distance, r=r, k=self.k)
+        threads = min(torch.get_num_threads(), len(self.w))
+        if threads < 2:
+            return np.stack([column(w) for w in self.w])
+        with ThreadPoolExecutor(threads) as pool:
+            return np.stack(list(pool.map(column, self.w)))
 
     @staticmethod
     def _in_sample_order(counts: np.ndarray, order: np.ndarray) -> np.ndarray:
@@ -252,6 +255,16 @@ class _KSGMI:
         out = np.empty_like(counts)
         np.put_along_axis(out, order, counts, axis=-1)
         return out
+
+
+def _knn_distance(w: np.ndarray, r: np.ndarray, k: int) -> np.ndarray:
+    """(N,) max-norm distance of each point (w_i, r_i) to its k-th nearest other point (one KD-tree)."""
+    points = np.stack([w, r], axis=1)
+    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+    eps = np.empty(len(w))
+    # the (k + 1)-th nearest sample is the k-th neighbour: the sample itself is at distance 0
+    eps[tree.indices] = tree.query(points[tree.indices], k=[k + 1], p=np.inf)[0][:, 0]
+    return eps
 
 
 class _Marginals:
@@ -290,12 +303,16 @@ class _Marginals:
         s = self.s.reshape(-1, n)[rows]  # (D, N) own value of each query
         first = (np.arange(d) * n if self.s.size > n else np.zeros(d, dtype=np.int64))[:, None]
         first = np.broadcast_to(first, (d, n)).ravel()
-        guess = lambda values: self.table[np.clip((values.reshape(d, n) - self.low[rows]) * self.scale[rows], 0, self.buckets)
-                                          .astype(np.int64) + self.table_rows[rows]].ravel()
+        lo, hi = self._guess(s - eps, rows), self._guess(s + eps, rows)
         s, eps = s.ravel(), eps.ravel()
-        lo = self._settle(guess(s - eps), first, lambda i, value: s[i] - value >= eps[i])
-        hi = self._settle(guess(s + eps), first, lambda i, value: s[i] - value > -eps[i])
+        lo = self._settle(lo, first, lambda i, value: s[i] - value >= eps[i])
+        hi = self._settle(hi, first, lambda i, value: s[i] - value > -eps[i])
         return np.maximum(hi - lo, 0).reshape(d, n)
+
+    def _guess(self, values: np.ndarray, rows) -> np.ndarray:
+        """Flat index (D * N,) of the first entry at or above the lower edge of each value's (D, N) bucket."""
+        bucket = np.clip((values - self.low[rows]) * self.scale[rows], 0, self.buckets).astype(np.int64)
+        return self.table[bucket + self.table_rows[rows]].ravel()
 
     def _settle(self, j: np.ndarray, first: np.ndarray, before) -> np.ndarray:
         """Move each flat guess j_i to the first index of its row [first_i, first_i + N] whose value fails
