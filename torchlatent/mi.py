@@ -26,8 +26,12 @@ Every result is clipped at zero (MI >= 0).
 Cost (N samples, D columns, P shuffles): binned O(D N log N) for one sort per column, then
 O(D N) per shuffle (one bincount; the columns of W are ranked once, only the reward's bin codes
 are shuffled), memory O(D N + D B^2). kNN: one KD-tree per column and shuffle
-(``scipy.spatial.cKDTree``, O(N log N)) for the k-th neighbour distances, and the marginal counts
-by binary search in the sorted columns, memory O(D N).
+(``scipy.spatial.cKDTree``, O(N log N), about 80 % of the time; the columns are shared out over
+``torch.get_num_threads()`` threads) for the k-th neighbour distances. The marginal counts of all
+columns are found at once: each column (sorted once) and each shuffle's sorted reward keep a table
+of 4N equal-width buckets, which places s_i -/+ eps_i in O(1) up to the few samples of its bucket,
+and exact float64 comparisons settle the ends (O(D N) per shuffle unless many samples share a
+bucket). psi(n + 1) is read from a table. Memory O(D N).
 """
 
 from __future__ import annotations
@@ -299,10 +303,10 @@ class _Marginals:
         predicate changes there.
         """
         d, n = eps.shape
-        rows = slice(None) if self.s.size > n else np.zeros(d, dtype=np.int64)
+        paired = self.s.size > n
+        rows = slice(None) if paired else np.zeros(d, dtype=np.int64)
         s = self.s.reshape(-1, n)[rows]  # (D, N) own value of each query
-        first = (np.arange(d) * n if self.s.size > n else np.zeros(d, dtype=np.int64))[:, None]
-        first = np.broadcast_to(first, (d, n)).ravel()
+        first = np.repeat(np.arange(d) * n if paired else np.zeros(d, dtype=np.int64), n)  # its row's flat start
         lo, hi = self._guess(s - eps, rows), self._guess(s + eps, rows)
         s, eps = s.ravel(), eps.ravel()
         lo = self._settle(lo, first, lambda i, value: s[i] - value >= eps[i])
