@@ -324,9 +324,10 @@ def test_knn_matches_dense_max_norm_reference(k, threads):
             W = torch.randint(-3, 4, (n, 4), generator=g).double() * 0.25  # few distinct values: many ties
             W[:, 1] = torch.randn(n, generator=g, dtype=torch.float64)
             W[:, 2] += 1e-9 * torch.randint(0, 2, (n,), generator=g)  # near-ties
-            W[:, 3] = 2.0 if n % 2 else W[:, 3]  # a constant column
+            W[:, 3] = 2.0 if n % 2 else W[:, 3] + torch.randn(n, generator=g, dtype=torch.float64)
+            W[-1, 3] = 2.0 if n % 2 else 1e6  # a constant column, or an outlier (bisection instead of buckets)
             R = torch.randint(0, 4, (n,), generator=g).double() * 0.25 + W[:, 0]
-            R[0] = 3.0  # never constant
+            R[0] = 3.0 if n % 3 else -1e5  # never constant
             estimate = _KSGMI(W, R, k)
             for permutation in [torch.arange(n), torch.randperm(n, generator=g), torch.randperm(n, generator=g)]:
                 expected = dense_reference(W, R[permutation], "knn", k=k)

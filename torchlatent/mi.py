@@ -29,9 +29,10 @@ are shuffled), memory O(D N + D B^2). kNN: one KD-tree per column and shuffle
 (``scipy.spatial.cKDTree``, O(N log N), about 80 % of the time; the columns are shared out over
 ``torch.get_num_threads()`` threads) for the k-th neighbour distances. The marginal counts of all
 columns are found at once: each column (sorted once) and each shuffle's sorted reward keep a table
-of 4N equal-width buckets, which places s_i -/+ eps_i in O(1) up to the few samples of its bucket,
-and exact float64 comparisons settle the ends (O(D N) per shuffle unless many samples share a
-bucket). psi(n + 1) is read from a table. Memory O(D N).
+of 4N equal-width buckets, which places s_i -/+ eps_i in O(1) up to the few samples of its bucket
+(a variable with a bucket of more than 16 samples, e.g. heavy tails or an outlier, is bisected
+instead, O(N log N)), and exact float64 comparisons settle the ends. psi(n + 1) is read from a
+table. Memory O(D N).
 """
 
 from __future__ import annotations
@@ -276,8 +277,11 @@ class _Marginals:
 
     A table of T = 4N equal-width buckets per row holds the index of the first entry at or above each
     bucket's lower edge, so a value's position in its row is read off in O(1) up to the few entries
-    of its bucket; the exact position is then settled by comparisons.
+    of its bucket; rows with a bucket of more than ``CROWDED`` entries (heavy tails, outliers) are
+    searched by bisection instead. The exact position is then settled by comparisons.
     """
+
+    CROWDED = 16
 
     def __init__(self, ordered: np.ndarray):
         m, n = ordered.shape
@@ -290,8 +294,11 @@ class _Marginals:
         span = ordered[:, -1:] - self.low
         self.scale = self.buckets / np.where(span > 0, span, np.inf)  # (M, 1); 0 for a constant row
         edges = self.low + np.arange(self.buckets + 1) * (span / self.buckets)
-        self.table = (np.stack([np.searchsorted(row, e) for row, e in zip(ordered, edges)]) + offsets).ravel()
+        table = np.stack([np.searchsorted(row, e) for row, e in zip(ordered, edges)])  # (M, T + 1)
+        self.crowded = np.diff(table, axis=-1).max(-1) > self.CROWDED  # (M,)
+        self.table = (table + offsets).ravel()
         self.table_rows = np.arange(0, m * (self.buckets + 1), self.buckets + 1)[:, None]  # (M, 1)
+        self.ordered = ordered
 
     def count_closer(self, eps: np.ndarray) -> np.ndarray:
         """(D, N) number of j with |s_i - s_j| < eps_i in the row of each i (eps (D, N) in sorted order).
@@ -314,9 +321,14 @@ class _Marginals:
         return np.maximum(hi - lo, 0).reshape(d, n)
 
     def _guess(self, values: np.ndarray, rows) -> np.ndarray:
-        """Flat index (D * N,) of the first entry at or above the lower edge of each value's (D, N) bucket."""
+        """Flat index (D * N,) of the first entry at or above the lower edge of each value's (D, N) bucket
+        (at or above the value itself in crowded rows)."""
         bucket = np.clip((values - self.low[rows]) * self.scale[rows], 0, self.buckets).astype(np.int64)
-        return self.table[bucket + self.table_rows[rows]].ravel()
+        guess = self.table[bucket + self.table_rows[rows]]
+        row_of = np.arange(len(self.ordered))[rows]
+        for d in np.flatnonzero(self.crowded[rows]):
+            guess[d] = np.searchsorted(self.ordered[row_of[d]], values[d]) + row_of[d] * self.n
+        return guess.ravel()
 
     def _settle(self, j: np.ndarray, first: np.ndarray, before) -> np.ndarray:
         """Move each flat guess j_i to the first index of its row [first_i, first_i + N] whose value fails
