@@ -334,3 +334,13 @@ def test_knn_matches_dense_max_norm_reference(k, threads):
                 assert torch.allclose(estimate(permutation), expected, rtol=0, atol=1e-12), (n, permutation)
     finally:
         torch.set_num_threads(previous)
+
+
+def test_knn_refuses_columns_whose_standardisation_overflows():
+    W = torch.tensor([[1e308, 0.0], [-1e308, 1.0], [1e308, 2.0], [-1e308, 3.0], [0.0, 4.0], [5.0, 5.0]],
+                     dtype=torch.float64)
+    R = torch.arange(6.0, dtype=torch.float64)
+    with pytest.raises(ValueError, match="W: standardising it overflows"):
+        mutual_information(W, R, estimator="knn", k=2)
+    with pytest.raises(ValueError, match="R: standardising it overflows"):
+        mutual_information(W[:, 1:], W[:, 0], estimator="knn", k=2)

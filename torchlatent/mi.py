@@ -222,6 +222,7 @@ class _KSGMI:
     def __init__(self, W: torch.Tensor, R: torch.Tensor, k: int):
         self.n, self.k, self.R = W.shape[0], k, R
         w = (W - W.mean(0)) / W.std(0).clamp_min(1e-300)
+        _check_standardised(w, "W")
         self.w = w.T.contiguous().detach().cpu().numpy()  # (D, N)
         self.w_order = np.argsort(self.w, axis=-1)
         self.w_marginals = _Marginals(np.take_along_axis(self.w, self.w_order, axis=-1))
@@ -231,7 +232,7 @@ class _KSGMI:
 
     def __call__(self, permutation: torch.Tensor) -> torch.Tensor:
         R = self.R[permutation]
-        r = ((R - R.mean()) / R.std()).detach().cpu().numpy()
+        r = _check_standardised((R - R.mean()) / R.std(), "R").detach().cpu().numpy()
         r_order = np.argsort(r)
         eps = self._knn_distances(r)  # (D, N)
         itself = eps > 0  # each sample is strictly within eps of itself unless eps = 0
@@ -260,6 +261,13 @@ class _KSGMI:
         out = np.empty_like(counts)
         np.put_along_axis(out, order, counts, axis=-1)
         return out
+
+
+def _check_standardised(values: torch.Tensor, name: str) -> torch.Tensor:
+    """``values``, standardised ``name``, unless float64 overflowed on the way (a ValueError naming it)."""
+    if not torch.isfinite(values).all():
+        raise ValueError(f"{name}: standardising it overflows float64 (values too large); rescale {name}")
+    return values
 
 
 def _knn_distance(w: np.ndarray, r: np.ndarray, k: int) -> np.ndarray:
@@ -291,11 +299,13 @@ class _Marginals:
         self.ends = (_run_ends(ordered) + offsets).ravel()
         self.buckets = 4 * n
         self.low = ordered[:, :1]
-        span = ordered[:, -1:] - self.low
-        self.scale = self.buckets / np.where(span > 0, span, np.inf)  # (M, 1); 0 for a constant row
-        edges = self.low + np.arange(self.buckets + 1) * (span / self.buckets)
+        with np.errstate(invalid="ignore", over="ignore"):  # rows holding inf or NaN are bisected
+            span = ordered[:, -1:] - self.low
+        usable = np.isfinite(span) & (span > 0)  # (M, 1)
+        self.scale = np.where(usable, self.buckets / np.where(usable, span, 1.0), 0.0)  # 0 for a constant row
+        edges = self.low + np.arange(self.buckets + 1) * (np.where(usable, span, 0.0) / self.buckets)
         table = np.stack([np.searchsorted(row, e) for row, e in zip(ordered, edges)])  # (M, T + 1)
-        self.crowded = np.diff(table, axis=-1).max(-1) > self.CROWDED  # (M,)
+        self.crowded = (np.diff(table, axis=-1).max(-1) > self.CROWDED) | ~np.isfinite(span[:, 0])  # (M,)
         self.table = (table + offsets).ravel()
         self.table_rows = np.arange(0, m * (self.buckets + 1), self.buckets + 1)[:, None]  # (M, 1)
         self.ordered = ordered
@@ -323,7 +333,9 @@ class _Marginals:
     def _guess(self, values: np.ndarray, rows) -> np.ndarray:
         """Flat index (D * N,) of the first entry at or above the lower edge of each value's (D, N) bucket
         (at or above the value itself in crowded rows)."""
-        bucket = np.clip((values - self.low[rows]) * self.scale[rows], 0, self.buckets).astype(np.int64)
+        with np.errstate(invalid="ignore"):
+            position = np.nan_to_num((values - self.low[rows]) * self.scale[rows], nan=0.0)
+        bucket = np.clip(position, 0, self.buckets).astype(np.int64)
         guess = self.table[bucket + self.table_rows[rows]]
         row_of = np.arange(len(self.ordered))[rows]
         for d in np.flatnonzero(self.crowded[rows]):
