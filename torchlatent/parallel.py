@@ -1,11 +1,16 @@
 """A batch of rollouts at once: in worker processes, or by the task's own ``rollout_batch``.
 
-:class:`RolloutPool` starts ``workers`` processes (spawn context), each with its own copy of the
-task (pickled once per worker: one MuJoCo model each for the feeding task), and executes a
-batch of trajectories on them. Results come back in the order of the trajectories, so which
-worker ran which rollout never shows. The task's ``rollout`` must depend on the trajectory only
-(a task drawing its own noise would draw it per worker). Spawned workers import the main
-module: a script that starts a pool must do so under ``if __name__ == "__main__":``.
+:class:`RolloutPool` starts ``workers`` processes, each with its own copy of the task (pickled
+once per worker: one MuJoCo model each for the feeding task), and executes a batch of
+trajectories on them. Results come back in the order of the trajectories, so which worker ran
+which rollout never shows. The task's ``rollout`` must depend on the trajectory only (a task
+drawing its own noise would draw it per worker).
+
+Workers come from multiprocessing's forkserver: one server process, started fresh (no threads,
+nothing computed), imports the package and the task's module once, and every worker of every
+pool of this process forks from it. Only the first pool pays the imports (~4 s for torch and
+MuJoCo), and once, rather than once per worker. The server imports the main module: a script
+that starts a pool must do so under ``if __name__ == "__main__":``.
 
     >>> with RolloutPool(FeedingTask(), workers=2) as pool:
     ...     outcomes = pool.rollout_batch([trajectory_a, trajectory_b])   # Rollout or exception each
@@ -44,7 +49,9 @@ class RolloutPool:
         except (pickle.PicklingError, TypeError, AttributeError) as err:
             raise ValueError(f"task must be picklable to run its rollouts in worker processes ({err})") from None
         threads = torch.get_num_threads() if threads is None else check_positive_int(threads, "threads")
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+        context = multiprocessing.get_context("forkserver")  # preloads apply when the server starts (once)
+        context.set_forkserver_preload(["__main__", "torchlatent.parallel", type(task).__module__])
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=context,
                                          initializer=_start_worker, initargs=(payload, threads))
         for _ in range(self.workers):  # the pool spawns a process per submit while none is idle: all start now
             self._pool.submit(_ready)
