@@ -299,13 +299,11 @@ class _Marginals:
         self.ends = (_run_ends(ordered) + offsets).ravel()
         self.buckets = 4 * n
         self.low = ordered[:, :1]
-        with np.errstate(invalid="ignore", over="ignore"):  # rows holding inf or NaN are bisected
-            span = ordered[:, -1:] - self.low
-        usable = np.isfinite(span) & (span > 0)  # (M, 1)
-        self.scale = np.where(usable, self.buckets / np.where(usable, span, 1.0), 0.0)  # 0 for a constant row
-        edges = self.low + np.arange(self.buckets + 1) * (np.where(usable, span, 0.0) / self.buckets)
+        span = ordered[:, -1:] - self.low  # finite: the values are standardised and checked finite
+        self.scale = self.buckets / np.where(span > 0, span, np.inf)  # (M, 1); 0 for a constant row
+        edges = self.low + np.arange(self.buckets + 1) * (span / self.buckets)
         table = np.stack([np.searchsorted(row, e) for row, e in zip(ordered, edges)])  # (M, T + 1)
-        self.crowded = (np.diff(table, axis=-1).max(-1) > self.CROWDED) | ~np.isfinite(span[:, 0])  # (M,)
+        self.crowded = np.diff(table, axis=-1).max(-1) > self.CROWDED  # (M,)
         self.table = (table + offsets).ravel()
         self.table_rows = np.arange(0, m * (self.buckets + 1), self.buckets + 1)[:, None]  # (M, 1)
         self.ordered = ordered
@@ -333,9 +331,7 @@ class _Marginals:
     def _guess(self, values: np.ndarray, rows) -> np.ndarray:
         """Flat index (D * N,) of the first entry at or above the lower edge of each value's (D, N) bucket
         (at or above the value itself in crowded rows)."""
-        with np.errstate(invalid="ignore"):
-            position = np.nan_to_num((values - self.low[rows]) * self.scale[rows], nan=0.0)
-        bucket = np.clip(position, 0, self.buckets).astype(np.int64)
+        bucket = np.clip((values - self.low[rows]) * self.scale[rows], 0, self.buckets).astype(np.int64)
         guess = self.table[bucket + self.table_rows[rows]]
         row_of = np.arange(len(self.ordered))[rows]
         for d in np.flatnonzero(self.crowded[rows]):
