@@ -6,11 +6,13 @@ trajectories on them. Results come back in the order of the trajectories, so whi
 which rollout never shows. The task's ``rollout`` must depend on the trajectory only (a task
 drawing its own noise would draw it per worker).
 
-Workers come from multiprocessing's forkserver: one server process, started fresh (no threads,
-nothing computed), imports the package and the task's module once, and every worker of every
-pool of this process forks from it. Only the first pool pays the imports (~4 s for torch and
-MuJoCo), and once, rather than once per worker. The server imports the main module: a script
-that starts a pool must do so under ``if __name__ == "__main__":``.
+Workers come from multiprocessing's forkserver where the platform has one (else spawn): one
+server process, started fresh, imports torch, MuJoCo and torchlatent's tasks once (nothing
+computed, so no thread pool is forked), and every worker of every pool of this process forks
+from it. Only the first pool pays those imports (~4 s), and once rather than once per worker.
+A task from another module (a user's) is imported by each worker when it unpickles the task,
+as with spawn; a task defined in a script makes each worker import the script as its main
+module, so a script that starts a pool must do so under ``if __name__ == "__main__":``.
 
     >>> with RolloutPool(FeedingTask(), workers=2) as pool:
     ...     outcomes = pool.rollout_batch([trajectory_a, trajectory_b])   # Rollout or exception each
@@ -18,6 +20,7 @@ that starts a pool must do so under ``if __name__ == "__main__":``.
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import pickle
 from concurrent.futures import ProcessPoolExecutor
@@ -49,9 +52,7 @@ class RolloutPool:
         except (pickle.PicklingError, TypeError, AttributeError) as err:
             raise ValueError(f"task must be picklable to run its rollouts in worker processes ({err})") from None
         threads = torch.get_num_threads() if threads is None else check_positive_int(threads, "threads")
-        context = multiprocessing.get_context("forkserver")  # preloads apply when the server starts (once)
-        context.set_forkserver_preload(["__main__", "torchlatent.parallel", type(task).__module__])
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=context,
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=_worker_context(),
                                          initializer=_start_worker, initargs=(payload, threads))
         for _ in range(self.workers):  # the pool spawns a process per submit while none is idle: all start now
             self._pool.submit(_ready)
@@ -81,6 +82,18 @@ class RolloutPool:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@functools.cache
+def _worker_context():
+    """The forkserver context, its preloads set once (they apply when its server starts); spawn
+    where there is no forkserver. Only modules that compute nothing at import are preloaded: a
+    thread pool started in the server would deadlock the workers forked from it."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["torchlatent.parallel", "torchlatent.tasks"])
+    return context
 
 
 def _start_worker(payload: bytes, threads: int) -> None:
