@@ -96,8 +96,9 @@ def test_pure_exploration_batch_starts_at_the_ucb_point_and_stays_in_the_relevan
     assert torch.equal(batch[0], bo.suggest(1)[0])  # the first point is the plain UCB argmax
     assert torch.pdist(batch).min() > 0.05  # the later points spread out
     mean, std = bo.predict(batch)
-    train_mean, train_std = bo.predict(bo.train_X)
-    assert (mean + std >= (train_mean - train_std).max() - 1e-3).all()  # UCB >= the best lower bound
+    grid = torch.stack(torch.meshgrid(*[torch.linspace(-1, 1, 101, dtype=torch.float64)] * 2, indexing="ij"), -1)
+    grid_mean, grid_std = bo.predict(grid.reshape(-1, 2))
+    assert (mean + std >= (grid_mean - grid_std).max() - 1e-3).all()  # UCB >= the box's best lower bound
     again = BayesianOptimizer.from_state(bo.state())
     assert again.batch == "pure-exploration" and torch.equal(again.suggest(4), batch)
 
@@ -129,6 +130,11 @@ def test_pure_exploration_options():
     with pytest.raises(ValueError, match="needs acquisition='ucb'"):
         BayesianOptimizer(bounds, batch="pure-exploration", acquisition="logei")
     bo = pure_exploration_optimizer()
+    with pytest.raises(ValueError, match="pending must have 2 columns, got 3"):
+        bo.suggest(2, pending=torch.zeros(1, 3))
     pending = bo.suggest(1)
-    batch = bo.suggest(2, pending=pending)  # with points pending, every point is an exploration point
+    batch = bo.suggest(2, pending=pending)
+    greedy = BayesianOptimizer(bo.bounds, seed=4)
+    greedy.observe(bo.train_X, bo.train_R)
+    assert torch.equal(batch[0], greedy.suggest(1, pending=pending)[0])  # first: UCB given the pending points
     assert batch.shape == (2, 2) and torch.cdist(batch, pending).min() > 0.05

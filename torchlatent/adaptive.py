@@ -133,6 +133,9 @@ class AdaptiveMIGPLVM(Method):
         """
         if self.n_proposed:
             raise ValueError("warm_start must come before the first ask")
+        if earlier.n_rollouts and self.options["batch_acquisition"] != "greedy":
+            raise ValueError(f"batch_acquisition={self.options['batch_acquisition']!r} does not combine with a "
+                             "warm start from earlier runs (its contextual surrogate batches greedily)")
         if earlier.n_rollouts:
             self.earlier = earlier
             points = self.points_of(earlier.weights)

@@ -9,9 +9,10 @@ improvement) is an option.
 Batches (q > 1 points, or points still pending): ``batch="greedy"`` (default) picks them one
 after the other with qUCB / qLogEI, each given the earlier ones as ``X_pending``;
 ``batch="pure-exploration"`` is GP-UCB-PE (Contal, Buffoni, Robicquet & Vayatis 2013, Alg. 1):
-the first point is the UCB argmax, the others maximise the posterior standard deviation given
-the batch's earlier (and pending) points, within the region where UCB >= the best lower bound
-mu - kappa sigma of the observations, so that a batch spreads over the points worth trying.
+the first point is the UCB argmax (given any pending points, as the greedy batch's first), the
+others maximise the posterior standard deviation given the pending and earlier points, within
+the region where UCB >= the best lower bound mu - kappa sigma over the box (a steep smooth
+penalty outside it), so that a batch spreads over the points worth trying.
 
 Hyperparameters: with ``refit_every=1`` (default) every fit starts from BoTorch's defaults;
 with ``refit_every=k`` only every k-th observation count does, and the fits in between start
@@ -163,6 +164,8 @@ class BayesianOptimizer:
         q = check_positive_int(q, "q")
         box = self.bounds if bounds is None else self._sub_box(bounds)
         pending = None if pending is None or len(pending) == 0 else as_tensor(pending, "pending", ndim=2)
+        if pending is not None and pending.shape[1] != self.bounds.shape[1]:
+            raise ValueError(f"pending must have {self.bounds.shape[1]} columns, got {pending.shape[1]}")
         model = self.model or self.fit()
         joint = q > 1 or pending is not None
         seed = self.seed + self.train_X.shape[0]
@@ -181,13 +184,15 @@ class BayesianOptimizer:
         return candidates.detach().clamp(box[0], box[1])
 
     def _pure_exploration_batch(self, model, q: int, pending, box: torch.Tensor, seed: int) -> torch.Tensor:
-        """GP-UCB-PE: the UCB argmax (unless points are pending), then q - 1 (or q) points of
-        largest standard deviation given the earlier ones, inside the relevant region (q, Q)."""
-        beta = self.kappa**2
-        chosen = [] if pending is not None else [self._maximise(UpperConfidenceBound(model, beta=beta), box, 1, seed)]
-        with torch.no_grad():
-            post = model.posterior(self.train_X)
-            best_lower = (post.mean.squeeze(-1) - self.kappa * post.variance.clamp_min(0).sqrt().squeeze(-1)).max()
+        """GP-UCB-PE: q points (q, Q). The first is the UCB argmax (given the pending points, as the
+        greedy batch's first); each later one has the largest standard deviation given the
+        pending and earlier points, within the relevant region UCB >= max LCB (over the box and
+        the observations)."""
+        first = self._acquisition(model, pending is not None)
+        if pending is not None:
+            first.set_X_pending(pending)
+        chosen = [self._maximise(first, box, 1, seed)]
+        best_lower = self._best_lower_bound(model, box, seed)
         scale = self.train_R.std().clamp_min(1e-12)
         while len(chosen) < q:
             given = torch.cat(([pending] if pending is not None else []) + chosen)
@@ -195,6 +200,13 @@ class BayesianOptimizer:
             acq = _RegionStandardDeviation(model, fantasy, self.kappa, best_lower, scale)
             chosen.append(self._maximise(acq, box, 1, seed + len(chosen)))
         return torch.cat(chosen)
+
+    def _best_lower_bound(self, model, box: torch.Tensor, seed: int) -> torch.Tensor:
+        """max of mu - kappa sigma over the box and the observations: GP-UCB-PE's threshold."""
+        x = self._maximise(_LowerConfidenceBound(model, self.kappa), box, 1, seed)
+        with torch.no_grad():
+            lower = _LowerConfidenceBound(model, self.kappa)(torch.cat([x, self.train_X]).unsqueeze(1))
+        return lower.max()
 
     def _sub_box(self, bounds) -> torch.Tensor:
         bounds = as_tensor(bounds, "bounds", ndim=2)
@@ -247,11 +259,26 @@ class BayesianOptimizer:
         return post.mean.squeeze(-1), post.variance.clamp_min(0).sqrt().squeeze(-1)
 
 
+class _LowerConfidenceBound(AcquisitionFunction):
+    """mu(x) - kappa sigma(x) of the surrogate."""
+
+    def __init__(self, model, kappa: float):
+        super().__init__(model)
+        self.kappa = kappa
+
+    @t_batch_mode_transform(expected_q=1)
+    def forward(self, X: torch.Tensor) -> torch.Tensor:
+        """(b,) values of (b, 1, Q) points."""
+        post = self.model.posterior(X)
+        return post.mean.reshape(-1) - self.kappa * post.variance.clamp_min(1e-12).sqrt().reshape(-1)
+
+
 class _RegionStandardDeviation(AcquisitionFunction):
     """The posterior standard deviation of ``fantasy`` (the surrogate conditioned on a batch's
-    earlier points; it does not depend on their fantasised rewards), less a penalty where the
-    surrogate's UCB falls short of ``threshold`` (GP-UCB-PE's relevant region): both in units of
-    ``scale``, the penalty 10 softplus(10 shortfall) / 10, a smooth hinge."""
+    earlier points; it does not depend on their fantasised rewards) less softplus(100 s), s the
+    shortfall of the surrogate's UCB below ``threshold`` (GP-UCB-PE's relevant region), both in
+    units of ``scale``: a hinge of slope 100 smoothed over 1/100 of a unit, so that points outside
+    the region lose to any inside it."""
 
     def __init__(self, model, fantasy, kappa: float, threshold: torch.Tensor, scale: torch.Tensor):
         super().__init__(model)
@@ -264,4 +291,4 @@ class _RegionStandardDeviation(AcquisitionFunction):
         ucb = post.mean.reshape(-1) + self.kappa * post.variance.clamp_min(1e-12).sqrt().reshape(-1)
         sigma = self.fantasy.posterior(X).variance.clamp_min(1e-12).sqrt().reshape(-1)
         shortfall = (self.threshold - ucb) / self.scale
-        return sigma / self.scale - torch.nn.functional.softplus(shortfall, beta=10.0)
+        return sigma / self.scale - torch.nn.functional.softplus(100.0 * shortfall)

@@ -62,6 +62,9 @@ class MIGPLVMUCB(SeededSurrogateMethod):
         """
         if self.n_proposed:
             raise ValueError("warm_start must come before the first ask")
+        if earlier.n_rollouts and self.options["batch_acquisition"] != "greedy":
+            raise ValueError(f"batch_acquisition={self.options['batch_acquisition']!r} does not combine with a "
+                             "warm start from earlier runs (its contextual surrogate batches greedily)")
         if earlier.n_rollouts:
             surrogate = ContextualOptimizer(self.gplvm.bounds, earlier.context, earlier.context_scale,
                                             kappa=self.options["kappa"], seed=self.seed)
