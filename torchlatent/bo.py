@@ -173,10 +173,7 @@ class BayesianOptimizer:
             torch.manual_seed(seed)  # also seeds the Monte-Carlo sampler of qUCB / qLogEI
             if joint and self.batch == "pure-exploration":
                 return self._pure_exploration_batch(model, q, pending, box, seed)
-            acq = self._acquisition(model, joint)
-            if pending is not None:
-                acq.set_X_pending(pending)
-            return self._maximise(acq, box, q, seed)
+            return self._maximise(self._acquisition(model, joint, pending), box, q, seed)
 
     def _maximise(self, acq, box: torch.Tensor, q: int, seed: int) -> torch.Tensor:
         candidates, _ = optimize_acqf(acq, bounds=box, q=q, num_restarts=self.num_restarts,
@@ -188,10 +185,7 @@ class BayesianOptimizer:
         greedy batch's first); each later one has the largest standard deviation given the
         pending and earlier points, within the relevant region UCB >= max LCB (over the box and
         the observations)."""
-        first = self._acquisition(model, pending is not None)
-        if pending is not None:
-            first.set_X_pending(pending)
-        chosen = [self._maximise(first, box, 1, seed)]
+        chosen = [self._maximise(self._acquisition(model, pending is not None, pending), box, 1, seed)]
         best_lower = self._best_lower_bound(model, box, seed)
         scale = self.train_R.std().clamp_min(1e-12)
         while len(chosen) < q:
@@ -203,10 +197,10 @@ class BayesianOptimizer:
 
     def _best_lower_bound(self, model, box: torch.Tensor, seed: int) -> torch.Tensor:
         """max of mu - kappa sigma over the box and the observations: GP-UCB-PE's threshold."""
-        x = self._maximise(_LowerConfidenceBound(model, self.kappa), box, 1, seed)
+        lower = _LowerConfidenceBound(model, self.kappa)
+        x = self._maximise(lower, box, 1, seed)
         with torch.no_grad():
-            lower = _LowerConfidenceBound(model, self.kappa)(torch.cat([x, self.train_X]).unsqueeze(1))
-        return lower.max()
+            return lower(torch.cat([x, self.train_X]).unsqueeze(1)).max()
 
     def _sub_box(self, bounds) -> torch.Tensor:
         bounds = as_tensor(bounds, "bounds", ndim=2)
@@ -215,12 +209,17 @@ class BayesianOptimizer:
         return torch.stack([bounds[0].clamp(self.bounds[0], self.bounds[1]),
                             bounds[1].clamp(self.bounds[0], self.bounds[1])])
 
-    def _acquisition(self, model, joint: bool):
+    def _acquisition(self, model, joint: bool, pending=None):
+        """UCB / log-EI, the Monte-Carlo one if ``joint``, given the points ``pending`` (P, Q) or None."""
         if self.acquisition == "ucb":
             beta = self.kappa**2
-            return qUpperConfidenceBound(model, beta=beta) if joint else UpperConfidenceBound(model, beta=beta)
-        best = self.train_R.max()
-        return qLogExpectedImprovement(model, best_f=best) if joint else LogExpectedImprovement(model, best_f=best)
+            acq = qUpperConfidenceBound(model, beta=beta) if joint else UpperConfidenceBound(model, beta=beta)
+        else:
+            best = self.train_R.max()
+            acq = qLogExpectedImprovement(model, best_f=best) if joint else LogExpectedImprovement(model, best_f=best)
+        if pending is not None:
+            acq.set_X_pending(pending)
+        return acq
 
     def state(self) -> dict:
         """Settings and observations; :meth:`from_state` rebuilds an identical optimiser."""
@@ -259,6 +258,12 @@ class BayesianOptimizer:
         return post.mean.squeeze(-1), post.variance.clamp_min(0).sqrt().squeeze(-1)
 
 
+def _mean_and_std(model, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Posterior mean and standard deviation, each flattened to (b,), of points X (b, 1, Q)."""
+    post = model.posterior(X)
+    return post.mean.reshape(-1), post.variance.clamp_min(1e-12).sqrt().reshape(-1)
+
+
 class _LowerConfidenceBound(AcquisitionFunction):
     """mu(x) - kappa sigma(x) of the surrogate."""
 
@@ -269,8 +274,8 @@ class _LowerConfidenceBound(AcquisitionFunction):
     @t_batch_mode_transform(expected_q=1)
     def forward(self, X: torch.Tensor) -> torch.Tensor:
         """(b,) values of (b, 1, Q) points."""
-        post = self.model.posterior(X)
-        return post.mean.reshape(-1) - self.kappa * post.variance.clamp_min(1e-12).sqrt().reshape(-1)
+        mean, std = _mean_and_std(self.model, X)
+        return mean - self.kappa * std
 
 
 class _RegionStandardDeviation(AcquisitionFunction):
@@ -287,8 +292,7 @@ class _RegionStandardDeviation(AcquisitionFunction):
     @t_batch_mode_transform(expected_q=1)
     def forward(self, X: torch.Tensor) -> torch.Tensor:
         """(b,) values of (b, 1, Q) points."""
-        post = self.model.posterior(X)
-        ucb = post.mean.reshape(-1) + self.kappa * post.variance.clamp_min(1e-12).sqrt().reshape(-1)
-        sigma = self.fantasy.posterior(X).variance.clamp_min(1e-12).sqrt().reshape(-1)
-        shortfall = (self.threshold - ucb) / self.scale
+        mean, std = _mean_and_std(self.model, X)
+        sigma = _mean_and_std(self.fantasy, X)[1]
+        shortfall = (self.threshold - (mean + self.kappa * std)) / self.scale
         return sigma / self.scale - torch.nn.functional.softplus(100.0 * shortfall)
