@@ -50,7 +50,7 @@ import torch
 from ._checks import DTYPE
 from .bayesian_gplvm import BayesianMIGPLVM
 from .bo import BayesianOptimizer
-from .contextual import RELEVANCE, ContextualOptimizer, WarmStart
+from .contextual import RELEVANCE, ContextualOptimizer, WarmStart, check_greedy_batches
 from .gplvm import MIGPLVM
 from .latent_methods import MIGPLVMUCB
 from .method import Method, Proposal, register
@@ -133,10 +133,8 @@ class AdaptiveMIGPLVM(Method):
         """
         if self.n_proposed:
             raise ValueError("warm_start must come before the first ask")
-        if earlier.n_rollouts and self.options["batch_acquisition"] != "greedy":
-            raise ValueError(f"batch_acquisition={self.options['batch_acquisition']!r} does not combine with a "
-                             "warm start from earlier runs (its contextual surrogate batches greedily)")
         if earlier.n_rollouts:
+            check_greedy_batches(self.options)
             self.earlier = earlier
             points = self.points_of(earlier.weights)
             self._new_surrogate(points)

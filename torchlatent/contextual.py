@@ -83,6 +83,14 @@ def warm_start_method(method, earlier: WarmStart) -> None:
     method.warm_start(earlier)
 
 
+def check_greedy_batches(options: dict) -> None:
+    """ValueError unless ``options["batch_acquisition"]`` is ``"greedy"``: the contextual
+    surrogate of a warm start builds its batches greedily only."""
+    if options["batch_acquisition"] != "greedy":
+        raise ValueError(f"batch_acquisition={options['batch_acquisition']!r} does not combine with a "
+                         "warm start from earlier runs (its contextual surrogate batches greedily)")
+
+
 def context_of(task) -> torch.Tensor | None:
     """The task's context (C,) as float64, or None for a task without one."""
     context = getattr(task, "context", None)

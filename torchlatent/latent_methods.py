@@ -12,7 +12,7 @@ import torch
 
 from ._checks import DTYPE
 from .bo import BATCHES, BayesianOptimizer
-from .contextual import RELEVANCE, ContextualOptimizer, WarmStart
+from .contextual import RELEVANCE, ContextualOptimizer, WarmStart, check_greedy_batches
 from .gplvm import MIGPLVM
 from .method import Proposal, SeededSurrogateMethod, register
 from .mi import CORRECTIONS, ESTIMATORS
@@ -62,10 +62,8 @@ class MIGPLVMUCB(SeededSurrogateMethod):
         """
         if self.n_proposed:
             raise ValueError("warm_start must come before the first ask")
-        if earlier.n_rollouts and self.options["batch_acquisition"] != "greedy":
-            raise ValueError(f"batch_acquisition={self.options['batch_acquisition']!r} does not combine with a "
-                             "warm start from earlier runs (its contextual surrogate batches greedily)")
         if earlier.n_rollouts:
+            check_greedy_batches(self.options)
             surrogate = ContextualOptimizer(self.gplvm.bounds, earlier.context, earlier.context_scale,
                                             kappa=self.options["kappa"], seed=self.seed)
             surrogate.observe(self.gplvm.project(earlier.weights), earlier.rewards, earlier.contexts)
