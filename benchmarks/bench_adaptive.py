@@ -19,7 +19,7 @@ import time
 import torch
 
 from torchlatent import make_method
-from torchlatent.demos import DemoSet
+from torchlatent.primitives.demos import DemoSet
 from torchlatent.tasks import PointReachTask
 
 

@@ -16,8 +16,8 @@ import time
 
 import torch
 
-from torchlatent.demos import DemoSet
-from torchlatent.gplvm import GPLVM
+from torchlatent.models.gplvm import GPLVM
+from torchlatent.primitives.demos import DemoSet
 from torchlatent.tasks import PointReachTask
 
 

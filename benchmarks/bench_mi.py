@@ -68,7 +68,8 @@ def main():
     parser.add_argument("--module", default=None, help="path of another mi.py to time instead")
     args = parser.parse_args()
     module = os.path.abspath(args.module) if args.module else None
-    print(f"threads={args.threads} repeats={args.repeats} n_permutations=50 module={module or 'torchlatent.mi'}")
+    default = 'torchlatent.relevance.mi'
+    print(f"threads={args.threads} repeats={args.repeats} n_permutations=50 module={module or default}")
     print(f"load average before: {os.getloadavg()[0]:.2f}")
     print("| estimator + permutation | N | D | median wall time | runs | median CPU time | added peak RSS | goal |")
     print("|---|---|---|---|---|---|---|---|")

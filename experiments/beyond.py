@@ -27,9 +27,9 @@ import statistics
 from pathlib import Path
 
 import torch
+from toolkit.curves import collect
 
-from torchlatent.experiments.curves import collect
-from torchlatent.records import read_history_csv
+from torchlatent.study.records import read_history_csv
 
 REACH_TARGET = (0.5, 0.0, -0.042)  # 2 cm below the lowest executed point of the 50 demos (-0.0217)
 

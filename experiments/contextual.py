@@ -32,13 +32,29 @@ from pathlib import Path
 import torch
 
 from torchlatent import optimize
-from torchlatent.experiments.config import load_config
-from torchlatent.experiments.runner import load_demos
-from torchlatent.method import config_section, registry
-from torchlatent.task import StopRun
+from torchlatent.cli.config import load_config
+from torchlatent.cli.runner import load_demos
+from torchlatent.methods import config_section, registry
 from torchlatent.tasks import FeedingTask
+from torchlatent.tasks.base import StopRun
 
 VARIANTS = ("scratch", "warm", "warm+hint")
+
+# This script's own config section (contextual.*), declared to the package's config loader.
+SECTION = {"contextual": {
+    "earlier_bowls": [],  # learned first, from scratch, with n_seed + earlier_budget executions each
+    "earlier_budget": 30,
+    "new_bowl_seed": 0,  # new bowl k (for sweep.seeds[k]) drawn with this seed ...
+    "new_bowl_distance": [0.02, 0.06],  # ... this far (m) from every earlier bowl
+    "scratch_executions": 50,  # at most, per run from scratch ...
+    "warm_executions": 20,  # ... and per warm-started run
+    "stop_distance": 0.003,  # a run stops once this close (m)
+    "new_bowl_methods": [],  # the methods learning the new bowls ([]: method.name)
+    "variants": ["scratch", "warm", "warm+hint"],  # how each of them learns a new bowl
+    "walking_bowls": [],  # the walking bowl: positions in order, each warm-started from all before
+    "walking_seeds": [0],
+    "walking_stop_distance": 0.01,  # a walking-bowl run stops once this close (m)
+}}
 
 
 def new_bowls(config: dict) -> list[list[float]]:
@@ -257,6 +273,6 @@ def report(config: dict, out: Path, done: dict) -> str:
 
 if __name__ == "__main__":
     only = "--report-only" in sys.argv
-    config = load_config(sys.argv[1], [a for a in sys.argv[2:] if a != "--report-only"])
+    config = load_config(sys.argv[1], [a for a in sys.argv[2:] if a != "--report-only"], sections=SECTION)
     out = Path(config["output"]["dir"])
     print(report(config, out, finished(config, out) if only else run_all(config, out)))

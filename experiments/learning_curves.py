@@ -9,9 +9,10 @@ output.dir.
 import sys
 from pathlib import Path
 
-from torchlatent.experiments.config import load_config
-from torchlatent.experiments.curves import report_sweep
-from torchlatent.experiments.sweep import run_sweep
+from toolkit.curves import report_sweep
+
+from torchlatent.cli.config import load_config
+from torchlatent.cli.sweep import run_sweep
 
 if __name__ == "__main__":
     config = load_config(sys.argv[1], sys.argv[2:])

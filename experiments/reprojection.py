@@ -9,9 +9,10 @@ reprojection.png to output.dir.
 import json
 import sys
 
-from torchlatent.experiments.config import load_config
-from torchlatent.experiments.reprojection import run_reprojection_study
+from toolkit.reprojection import SECTION, run_reprojection_study
+
+from torchlatent.cli.config import load_config
 
 if __name__ == "__main__":
-    config = load_config(sys.argv[1], sys.argv[2:])
+    config = load_config(sys.argv[1], sys.argv[2:], sections=SECTION)
     print(json.dumps(run_reprojection_study(config), indent=2))

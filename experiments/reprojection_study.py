@@ -12,8 +12,8 @@ import sys
 import time
 from pathlib import Path
 
-from torchlatent.experiments.reprojection_report import plot_summary, records, tables
-from torchlatent.experiments.reprojection_study import load_study_config, run_study
+from toolkit.reprojection_report import plot_summary, records, tables
+from toolkit.reprojection_study import load_study_config, run_study
 
 if __name__ == "__main__":
     start = time.perf_counter()

@@ -2,47 +2,61 @@
 
 Data flow: demos (N, T, r) -> ProMP weights W (N, D) -> MI(W, R) (D,) -> MI-GPLVM latent X (N, Q)
 -> UCB on the latent box -> decoded trajectory -> task rollout -> reward.
+
+Layers, each importing only those before it: ``primitives`` -> ``relevance`` -> ``models`` ->
+``bo`` -> ``methods`` -> ``study`` -> ``cli``; ``tasks`` and ``sim`` beside them, knowing no
+method. The names below are imported on first use, so ``import torchlatent`` stays cheap.
 """
 
-from .bo import BayesianOptimizer
-from .checkpoint import load_checkpoint, save_checkpoint
-from .demos import DemoSet
-from .gplvm import GPLVM, MIGPLVM
-from .history import History, RolloutRecord
-from .latent_model import LatentModel, fit_latent_model
-from .method import Method, Proposal, make_method, register, registry
-from .mi import mutual_information
-from .optimize import optimize, run_latent_bo
-from .promp import ProMP
-from .study import Study, Trial
-from .task import Rollout, StopRun, Task
-from .weighting import MIWeighting
+from __future__ import annotations
 
-__all__ = [
-    "BayesianOptimizer",
-    "DemoSet",
-    "GPLVM",
-    "History",
-    "LatentModel",
-    "MIGPLVM",
-    "MIWeighting",
-    "Method",
-    "ProMP",
-    "Proposal",
-    "Rollout",
-    "RolloutRecord",
-    "StopRun",
-    "Study",
-    "Task",
-    "Trial",
-    "fit_latent_model",
-    "load_checkpoint",
-    "make_method",
-    "mutual_information",
-    "optimize",
-    "register",
-    "registry",
-    "run_latent_bo",
-    "save_checkpoint",
-]
-__version__ = "0.2.0"
+import importlib
+from importlib.metadata import PackageNotFoundError, version
+
+_EXPORTS = {
+    "DemoSet": "torchlatent.primitives.demos",
+    "ProMP": "torchlatent.primitives.promp",
+    "mutual_information": "torchlatent.relevance.mi",
+    "MIWeighting": "torchlatent.relevance.weighting",
+    "GPLVM": "torchlatent.models.gplvm",
+    "MIGPLVM": "torchlatent.models.gplvm",
+    "LatentModel": "torchlatent.models.latent_model",
+    "fit_latent_model": "torchlatent.models.latent_model",
+    "BayesianOptimizer": "torchlatent.bo.optimizer",
+    "Method": "torchlatent.methods",
+    "Proposal": "torchlatent.methods",
+    "make_method": "torchlatent.methods",
+    "register": "torchlatent.methods",
+    "registry": "torchlatent.methods",
+    "History": "torchlatent.study.history",
+    "RolloutRecord": "torchlatent.study.history",
+    "Study": "torchlatent.study.study",
+    "Trial": "torchlatent.study.study",
+    "load_checkpoint": "torchlatent.study.checkpoint",
+    "save_checkpoint": "torchlatent.study.checkpoint",
+    "optimize": "torchlatent.study.driver",
+    "run_latent_bo": "torchlatent.study.driver",
+    "Rollout": "torchlatent.tasks.base",
+    "StopRun": "torchlatent.tasks.base",
+    "Task": "torchlatent.tasks.base",
+}
+
+try:
+    __version__ = version("torchlatent")
+except PackageNotFoundError:  # a source checkout on sys.path, not installed
+    __version__ = "0+unknown"
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'torchlatent' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
+
+__all__ = sorted(_EXPORTS)

@@ -8,6 +8,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from .arm import Arm  # noqa: E402  (after the GL backend is chosen)
+from torchlatent.sim.arm import Arm  # noqa: E402  (after the GL backend is chosen)
 
 __all__ = ["Arm"]

@@ -8,11 +8,11 @@ import mujoco
 import numpy as np
 import torch
 
-from .._checks import DTYPE, as_tensor
-from .execute import Execution, JointExecutor
-from .ik import IKResult, solve_ik
-from .kinematics import ArmKinematics, chain_bodies, ee_body
-from .model import PANDA_SCENE_XML, WAM_SCENE_XML, execution_model, load_model, torque_limits
+from torchlatent._checks import DTYPE, as_tensor
+from torchlatent.sim.execute import Execution, JointExecutor
+from torchlatent.sim.ik import IKResult, solve_ik
+from torchlatent.sim.kinematics import ArmKinematics, chain_bodies, ee_body
+from torchlatent.sim.model import PANDA_SCENE_XML, WAM_SCENE_XML, execution_model, load_model, torque_limits
 
 ARM_JOINT_TYPES = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 # Scaled PD gains: each joint a critically damped 10 Hz system about the rest posture.

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import torch
 
-from .._checks import DTYPE, as_tensor
-from .kinematics import ArmKinematics
+from torchlatent._checks import DTYPE, as_tensor
+from torchlatent.sim.kinematics import ArmKinematics
 
 
 class UnreachableError(ValueError):

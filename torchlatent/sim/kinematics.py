@@ -9,7 +9,7 @@ import pytorch_kinematics as pk
 import torch
 from pytorch_kinematics.transforms import Transform3d
 
-from .._checks import DTYPE
+from torchlatent._checks import DTYPE
 
 PK_JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute", int(mujoco.mjtJoint.mjJNT_SLIDE): "prismatic"}
 

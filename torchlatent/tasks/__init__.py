@@ -1,7 +1,7 @@
 """Tasks the learning loop can act in."""
 
-from .feeding import FeedingTask
-from .interactive import InteractiveTask
-from .point_reach import PointReachTask
+from torchlatent.tasks.feeding import FeedingTask
+from torchlatent.tasks.interactive import InteractiveTask
+from torchlatent.tasks.point_reach import PointReachTask
 
 __all__ = ["FeedingTask", "InteractiveTask", "PointReachTask"]

@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .._checks import DTYPE, as_tensor, as_trajectory, check_choice, check_positive_int
-from ..sim.arm import Arm
-from ..sim.ik import IKResult, UnreachableError
-from ..sim.model import ASSETS, has_body, site_positions
-from ..task import Rollout
-from .feeding_reward import LowestPointMetrics, lowest_point_reward
-from .motion import smooth_bump, via_point_path
+from torchlatent._checks import DTYPE, as_tensor, as_trajectory, check_choice, check_positive_int
+from torchlatent.sim.arm import Arm
+from torchlatent.sim.ik import IKResult, UnreachableError
+from torchlatent.sim.model import ASSETS, has_body, site_positions
+from torchlatent.tasks.base import Rollout
+from torchlatent.tasks.feeding_reward import LowestPointMetrics, lowest_point_reward
+from torchlatent.tasks.motion import smooth_bump, via_point_path
 
 ROBOTS = ("wam", "panda")
 DEFAULT_DEMOS = {"wam": ASSETS / "feeding" / "demos_wam.npz", "panda": ASSETS / "feeding" / "demos_panda.npz"}

@@ -33,6 +33,10 @@ class LowestPointMetrics:
     metric_names = ("distance_m", "score")
     goals = {"1cm": ("distance_m", 0.01), "3mm": ("distance_m", 0.003)}
 
+    def metric_label(self, name: str, value: float) -> str:
+        """A metric for a person: the distance in centimetres, the score as a number."""
+        return f"{100 * value:.2f} cm" if name == "distance_m" else f"{name} {value:.4g}"
+
     def metrics(self, trajectory, reward: float) -> dict:
         """``distance_m`` of a recorded (T, 3) path and its ``score`` -log10(-R)."""
         return {"distance_m": self.distance(trajectory), "score": neg_log10_score(reward)}

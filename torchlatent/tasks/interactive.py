@@ -15,9 +15,9 @@ from pathlib import Path
 
 import torch
 
-from .._checks import DTYPE, as_tensor
-from ..objects import import_object
-from ..task import Rollout, StopRun
+from torchlatent._checks import DTYPE, as_tensor
+from torchlatent.objects import import_object
+from torchlatent.tasks.base import Rollout, StopRun
 
 EXCHANGE_DIR = "exchange"
 SETTLE_SECONDS = 1.0  # a reward file without a final newline is taken once unchanged this long

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import torch
 
-from .._checks import DTYPE
+from torchlatent._checks import DTYPE
 
 
 def min_jerk(u: torch.Tensor) -> torch.Tensor:

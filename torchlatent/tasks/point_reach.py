@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import torch
 
-from .._checks import DTYPE, as_tensor, as_trajectory, check_positive_int
-from ..task import Rollout
-from .feeding_reward import LowestPointMetrics, lowest_point_reward
-from .motion import smooth_bump, via_point_path
+from torchlatent._checks import DTYPE, as_tensor, as_trajectory, check_positive_int
+from torchlatent.tasks.base import Rollout
+from torchlatent.tasks.feeding_reward import LowestPointMetrics, lowest_point_reward
+from torchlatent.tasks.motion import smooth_bump, via_point_path
 
 
 class PointReachTask(LowestPointMetrics):

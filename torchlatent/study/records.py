@@ -1,0 +1,126 @@
+"""history.csv and summaries of a run: the reward plus whatever metrics the task declares.
+
+Columns: ``method, seed, rollout, phase, reward, <metrics...>, [context_0, ...], wall_time_s,
+error``; the context columns only for a task with a context (the feeding task's bowl centre).
+The demos' rows come first (phase ``demo``), then one row per finished trial, appended and
+fsync'd as it finishes. ``rollout`` is the trial number; rewards and metrics are written with ``repr`` so the
+file holds every bit of the float64 values.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from pathlib import Path
+
+FIXED_COLUMNS = ("method", "seed", "rollout", "phase", "reward")
+TAIL_COLUMNS = ("wall_time_s", "error")
+TEXT_COLUMNS = ("method", "phase", "error")
+
+
+class HistoryCSV:
+    """Writer of a run's history.csv.
+
+    Args:
+        path: the file.
+        method, seed: written into every row.
+        metric_names: the task's metrics, one column each after ``reward``.
+        context: (C,) the run's context, written into every row as ``context_0..``; None: no columns.
+    """
+
+    def __init__(self, path: Path, method: str, seed: int, metric_names: tuple[str, ...] = (), context=None):
+        self.path = Path(path)
+        self.method, self.seed = method, seed
+        self.metric_names = tuple(metric_names)
+        self.context = [] if context is None else [repr(float(v)) for v in context]
+        self.columns = (FIXED_COLUMNS + self.metric_names + tuple(f"context_{i}" for i in range(len(self.context)))
+                        + TAIL_COLUMNS)
+
+    def start(self, demo_rewards: list[float], demo_metrics: list[dict]) -> None:
+        """Write the file afresh: header and demo rows."""
+        rows = [self.row("", "demo", r, m, None, "") for r, m in zip(demo_rewards, demo_metrics)]
+        self._write("w", [self.columns, *rows])
+
+    def append(self, number: int, phase: str, reward: float, metrics: dict, wall_time: float, error: str) -> None:
+        """Append one trial's row and force it to disk."""
+        self._write("a", [self.row(number, phase, reward, metrics, wall_time, error)])
+
+    def row(self, number, phase: str, reward: float, metrics: dict, wall_time, error: str) -> list:
+        values = [_number(metrics.get(name)) for name in self.metric_names]
+        return [self.method, self.seed, number, phase, repr(float(reward)), *values, *self.context,
+                "" if wall_time is None else f"{wall_time:.3f}", error or ""]
+
+    def _write(self, mode: str, rows: list) -> None:
+        buffer = io.StringIO()
+        csv.writer(buffer).writerows(rows)
+        with self.path.open(mode, newline="") as f:
+            f.write(buffer.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def _number(value) -> str:
+    return "" if value is None else repr(float(value))
+
+
+def read_history_csv(path) -> list[dict]:
+    """Rows of a history.csv with numbers parsed (empty cells become None)."""
+    rows = []
+    with Path(path).open(newline="") as f:
+        for row in csv.DictReader(f):
+            parsed = {}
+            for key, value in row.items():
+                if key in TEXT_COLUMNS:
+                    parsed[key] = value
+                elif value == "":
+                    parsed[key] = None
+                elif key in ("seed", "rollout"):
+                    parsed[key] = int(value)
+                else:
+                    parsed[key] = float(value)
+            rows.append(parsed)
+    return rows
+
+
+def summarise(rows: list[dict], demo_rewards: list[float], goals: dict, n_seed: int, method: str, seed: int,
+              metric_names: tuple[str, ...], checkpoints: tuple[int, ...] = (30,)) -> dict:
+    """Best reward (and the best rollout's metrics), executions to reach each goal, failures.
+
+    Args:
+        rows: finished trials in order, each with ``phase``, ``reward``, ``failed`` and the metrics.
+        goals: name -> (metric, threshold): ``rollouts_to_<name>`` counts executions (seed
+            rollouts included) until the metric first falls below the threshold (None if never).
+        n_seed: seed rollouts, for ``best_*_after_<k>_search`` (the best within n_seed + k) for each
+            k of ``checkpoints`` that the run reached.
+    """
+    def best_of(subset: list[dict]) -> dict:
+        return max(subset, key=lambda r: r["reward"]) if subset else {}
+
+    best = best_of(rows)
+    summary = {
+        "method": method,
+        "seed": seed,
+        "n_rollouts": len(rows),
+        "n_seed_rollouts": sum(r["phase"] == "seed" for r in rows),
+        "n_failed_rollouts": sum(bool(r.get("failed")) for r in rows),
+        "best_reward": best.get("reward"),
+        "best_demo_reward": max(demo_rewards) if demo_rewards else None,
+    }
+    for name in metric_names:
+        summary[f"best_{name}"] = best.get(name)
+    for k in (k for k in checkpoints if len(rows) >= n_seed + k):
+        best_k = best_of(rows[: n_seed + k])
+        summary[f"best_reward_after_{k}_search"] = best_k.get("reward")
+        for name in metric_names:
+            summary[f"best_{name}_after_{k}_search"] = best_k.get(name)
+    for goal, (metric, threshold) in goals.items():
+        summary[f"rollouts_to_{goal}"] = next(
+            (i + 1 for i, r in enumerate(rows) if r.get(metric) is not None and r[metric] < threshold), None)
+    return summary
+
+
+def is_finite_number(value) -> bool:
+    """True for a real, finite number (bools excluded)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
