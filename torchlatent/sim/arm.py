@@ -26,7 +26,8 @@ class Arm:
     """An arm whose ee is one site or body of an MJCF model, and the scene around it.
 
     ``fk`` and ``jacobian`` are pytorch-kinematics' (float64, batched, checked against MuJoCo);
-    ``ik`` is batched damped least squares within the joint limits; ``execute`` tracks a joint
+    ``ik`` follows an ee path within the joint limits without jumps (:mod:`torchlatent.sim.ik`),
+    optionally with orientation targets; ``execute`` tracks a joint
     path in MuJoCo with PD + inverse dynamics. Only the arm's joints move in execution: every
     other joint of the file (fingers, objects) is held at its reference position.
 
@@ -105,9 +106,19 @@ class Arm:
         """Positional Jacobian (..., 3, n) of the ee."""
         return self.kinematics.jacobian(q)
 
-    def ik(self, targets, tolerance: float = 1e-4, strict: bool = False) -> IKResult:
-        """Joint positions (T, n) reaching ee ``targets`` (T, 3), see :func:`solve_ik`."""
-        return solve_ik(self.kinematics, targets, self.joint_limits, self.q_rest, tolerance=tolerance, strict=strict)
+    def rotation(self, q) -> torch.Tensor:
+        """ee orientations (..., 3, 3) (the ee frame's axes as columns, world frame) of q (..., n)."""
+        return self.kinematics.rotation(q)
+
+    def ik(self, targets, orientations=None, weights=None, *, tolerance: float = 1e-4, strict: bool = False,
+           q_start=None, max_joint_step: float = 0.25, **options) -> IKResult:
+        """Joint positions (T, n) following the ee path ``targets`` (T, 3), optionally with ee
+        ``orientations`` ((T, 3, 3) or (T, 4) quaternions w, x, y, z) and residual ``weights``:
+        no joint moves more than ``max_joint_step`` between consecutive points, a point not
+        reached within it is reported (``reachable``, ``failure``); see :func:`solve_ik`."""
+        return solve_ik(self.kinematics, targets, self.joint_limits, self.q_rest, tolerance=tolerance, strict=strict,
+                        orientations=orientations, weights=weights, q_start=q_start, max_joint_step=max_joint_step,
+                        **options)
 
     def execute(self, q_ref, duration: float) -> Execution:
         """Track the joint path ``q_ref`` (T, n) over ``duration`` s in MuJoCo, from rest at q_ref[0]."""

@@ -15,7 +15,7 @@ PK_JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute", int(mujoco.mjtJo
 
 
 class ArmKinematics:
-    """Batched, differentiable position and positional Jacobian of one site or body.
+    """Batched, differentiable pose and Jacobian of one site or body.
 
     The chain runs from the world body through the ancestors of ``ee``; every joint on it must be
     a hinge or a slide (remove or weld the others first). Joint ``pos`` and ``ref`` are honoured
@@ -53,6 +53,19 @@ class ArmKinematics:
         flat, batch = self._flat(q)
         J, pose = self.chain.jacobian(flat, ret_eef_pose=True)
         return pose[:, :3, 3].reshape(*batch, 3), J[:, :3, :].reshape(*batch, 3, self.n_joints)
+
+    def rotation(self, q) -> torch.Tensor:
+        """ee orientation (..., 3, 3): its frame's axes as columns, world frame."""
+        flat, batch = self._flat(q)
+        return self.chain.forward_kinematics(flat).get_matrix()[:, :3, :3].reshape(*batch, 3, 3)
+
+    def pose_and_jacobian(self, q) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Position (..., 3), orientation (..., 3, 3) and the geometric Jacobian (..., 6, n) (linear
+        rows, then angular rows, world frame) from one forward pass."""
+        flat, batch = self._flat(q)
+        J, pose = self.chain.jacobian(flat, ret_eef_pose=True)
+        return (pose[:, :3, 3].reshape(*batch, 3), pose[:, :3, :3].reshape(*batch, 3, 3),
+                J.reshape(*batch, 6, self.n_joints))
 
 
 _END = "__ee__"
