@@ -51,6 +51,8 @@ def _parser() -> argparse.ArgumentParser:
     demos.add_argument("--out", default="feeding_demos.npz", help="output .npz (default: ./feeding_demos.npz)")
     demos.add_argument("--n", type=int, default=50)
     demos.add_argument("--seed", type=int, default=0)
+    demos.add_argument("--robot", default="wam", help="wam, panda or the path of an MJCF feeding scene (default wam)")
+    demos.add_argument("--ee", default=None, help="the ee site or body of a scene file (default ee)")
     return parser
 
 
@@ -116,7 +118,7 @@ def _dispatch(args) -> int:
         from .tasks.feeding import make_default_demos
 
         out = Path(args.out)
-        demos = make_default_demos(out, n=args.n, seed=args.seed)
+        demos = make_default_demos(out, n=args.n, seed=args.seed, robot=args.robot, ee=args.ee)
         print(f"wrote {tuple(demos.shape)} demonstrations to {out}")
     return 0
 

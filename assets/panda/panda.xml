@@ -3,7 +3,7 @@
      README.md. Licence: LICENSE. -->
 <mujoco model="panda">
   <compiler angle="radian" meshdir="assets" inertiafromgeom="auto" inertiagrouprange="3 5" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast"/>
+  <option timestep="0.002" integrator="Euler"/>
 
   <asset>
     <mesh name="link0_col" file="collision/link0.stl"/>

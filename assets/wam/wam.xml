@@ -1,7 +1,7 @@
 <!-- Barrett WAM 7-DoF with a spoon tool, primitive geoms. Provenance of every figure: README.md. -->
 <mujoco model="wam7">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast"/>
+  <option timestep="0.002" integrator="Euler"/>
 
   <default>
     <default class="wam">

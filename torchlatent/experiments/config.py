@@ -29,6 +29,7 @@ DEFAULTS: dict = {
         "space": "cartesian",  # feeding: cartesian (r = 3 ee positions) | joint (r = 7 joint angles)
         "robot": "wam",  # feeding: wam | panda | path/to/scene.xml (an MJCF feeding scene with your arm)
         "ee": "",  # feeding with a scene file: its ee site or body (default "ee")
+        "keep_level": 0.0,  # feeding: largest tilt of the spoon from the vertical, rad (0: not constrained)
         "n_demos": 50,
         "demos": "default",  # default (shipped file) | generate | a .npy/.npz/.csv file or a CSV directory
         "demo_seed": 0,
@@ -211,6 +212,9 @@ def validate(config: dict) -> None:
         raise ConfigError(f"config key 'task.robot' must be wam, panda or an existing MJCF .xml file, got {robot!r}")
     if config["task"]["ee"] and robot in ("wam", "panda"):
         raise ConfigError(f"config key 'task.ee' names the ee of a scene file; the shipped {robot} has its own")
+    if not 0 <= config["task"]["keep_level"] < math.pi:
+        raise ConfigError(f"config key 'task.keep_level' must be a tilt bound in [0, pi) radians (0: off), "
+                          f"got {config['task']['keep_level']!r}")
     bowl = config["task"]["bowl"]
     if len(bowl) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in bowl):
         raise ConfigError(f"config key 'task.bowl' must be [x, y, z] in metres, got {bowl!r}")

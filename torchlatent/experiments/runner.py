@@ -32,7 +32,7 @@ def make_task(config: dict):
     task_cfg = config["task"]
     if task_cfg["name"] == "feeding":
         return FeedingTask(bowl=task_cfg["bowl"], seed=task_cfg["demo_seed"], space=task_cfg["space"],
-                           robot=task_cfg["robot"], ee=task_cfg["ee"] or None)
+                           robot=task_cfg["robot"], ee=task_cfg["ee"] or None, keep_level=task_cfg["keep_level"])
     if task_cfg["name"] == "point-reach":
         return PointReachTask(target=task_cfg["bowl"], seed=task_cfg["demo_seed"])
     if task_cfg["name"] == "external":

@@ -36,6 +36,8 @@ class Arm:
         joint_names: the n arm joints, root to ee.
         joint_limits: (2, n) lower / upper position limits, +-inf for unlimited joints.
         torque_limits: (2, n) motor bounds, +-inf where the file sets none.
+        integrator: the file's integrator, which execution uses ("EULER", "RK4", "IMPLICIT",
+            "IMPLICITFAST", ...: MuJoCo's mjtIntegrator names).
         q_rest: (n,) preferred posture of IK's null-space pull: the file's keyframe ``rest`` if
             it has one, else the middle of the limits (0 for unlimited joints).
 
@@ -64,6 +66,7 @@ class Arm:
         self.torque_limits = torch.tensor(limits.T, dtype=DTYPE)
         self.model = execution_model(path, self.joint_names, limits)
         self.kinematics = ArmKinematics(self.model, ee)
+        self.integrator = mujoco.mjtIntegrator(int(self.model.opt.integrator)).name.removeprefix("mjINT_")
         self.q_rest = _vector(q_rest, "q_rest", n) if q_rest is not None else self._default_rest(source, ids)
         if kp is None or kd is None:
             kp_scaled, kd_scaled = self._scaled_gains()

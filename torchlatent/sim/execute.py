@@ -7,9 +7,12 @@ limits, where ID is MuJoCo's inverse dynamics of the reference (computed-torque 
 The law runs inside MuJoCo: actuator i is an affine actuator on joint i with force
 u_i + bias, bias = -Kp_i q_i - Kd_i qd_i, clamped to its force range, and its control
 u = ID + Kp q_ref + Kd qd_ref is known in advance; ``mujoco.rollout`` then steps the whole
-motion in C. MuJoCo's Euler integrator keeps the PD term explicit, as a digital controller
-applies it (joint damping stays implicit), so this equals applying tau from Python before each
-``mj_step`` up to floating-point rounding (~1e-15 rad).
+motion in C, with the model's own integrator. Under Euler (the shipped arms) the PD term is
+explicit, as a digital controller applies it (joint damping stays implicit), so this equals
+applying tau from Python before each ``mj_step`` up to floating-point rounding (~1e-15 rad);
+under RK4 the PD term is re-evaluated at the sub-steps (a continuous-time PD), under
+``implicit`` / ``implicitfast`` its damping term Kd is integrated implicitly with the joint
+damping.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ class JointExecutor:
     """Runs (T, n) joint references of a given duration in an arm's execution model.
 
     Writes its control law into the model: every actuator becomes the affine PD actuator of the
-    module docstring, and the integrator Euler.
+    module docstring; the model's integrator is kept.
 
     Args:
         model: a model whose n joints are the arm's, actuator i acting on joint i
@@ -63,7 +66,6 @@ class JointExecutor:
         self.kp, self.kd = np.asarray(kp, float), np.asarray(kd, float)
         limits = model.actuator_ctrlrange.copy() if limits is None else np.asarray(limits, float)
         self.ctrl_range = limits
-        model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
         model.actuator_dyntype[:] = mujoco.mjtDyn.mjDYN_NONE
         model.actuator_gaintype[:] = mujoco.mjtGain.mjGAIN_FIXED
         model.actuator_biastype[:] = mujoco.mjtBias.mjBIAS_AFFINE

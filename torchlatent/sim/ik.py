@@ -2,9 +2,10 @@
 
 A path of T targets (positions, optionally orientations) is solved in two passes.
 
-1. **Batched guess.** Every point starts from ``q_start`` (default: the rest posture) and all are
-   iterated together by damped least squares, one batched FK + Jacobian pass per iteration:
-   dq = J^T (J J^T + damping^2 I)^-1 e + null_gain (I - J^+ J)(q_rest - q), clamped to the limits.
+1. **Batched guess.** Every point starts from ``q_start`` (default: the rest posture q_rest) and
+   all are iterated together by damped least squares, one batched FK + Jacobian pass per
+   iteration: dq = J^T (J J^T + damping^2 I)^-1 e + null_gain (I - J^+ J)(q_start - q), clamped to
+   the limits.
 2. **Path following.** The points are taken in order. A point keeps its guess when the guess
    reaches the target (position error <= ``tolerance``, orientation error <=
    ``orientation_tolerance``) and no joint moved more than ``max_joint_step`` from the solution
@@ -39,7 +40,7 @@ from .kinematics import ArmKinematics
 CHUNK = 10  # points re-solved together by path following
 DEFAULT_ORIENTATION_WEIGHT = 0.1  # metres per radian: 1 rad of orientation error counts as 10 cm
 MAX_DAMPING = 1e3  # Levenberg-Marquardt gives a point up once its damping grows beyond this
-STALL = 1e-4  # ... or once a step lowers its squared residual by less than this fraction
+STALL = 1e-6  # ... or once a step lowers its squared residual by less than this fraction
 
 
 class UnreachableError(ValueError):
@@ -87,6 +88,11 @@ class _Targets:
         self.orientation_axes = None if rotations is None else weights[3:] > 0
         self.eye = torch.eye(m, dtype=DTYPE)
 
+    def flipped(self) -> _Targets:
+        """The same targets in reverse order."""
+        return _Targets(self.kinematics, self.positions.flip(0), None if self.rotations is None else
+                        self.rotations.flip(0), self.weights)
+
     def residual(self, q: torch.Tensor, rows: torch.Tensor | None = None):
         """e (B, m), J (B, m, n), ee position (B, 3), position error (B,) and orientation error
         (B,) (zeros without orientation targets) at q (B, n) for the target ``rows`` (B,)."""
@@ -132,7 +138,8 @@ def solve_ik(
     Args:
         targets: (T, 3) ee positions, metres, in path order.
         limits: (2, n) joint limits (+-inf for unlimited joints).
-        q_rest: (n,) preferred posture (null-space pull of the batched guess).
+        q_rest: (n,) preferred posture (the batched guess's start and null-space pull unless
+            ``q_start`` is given).
         tolerance: position accuracy, metres.
         strict: raise :class:`UnreachableError` when a point is not reached (otherwise the
             closest posture within the step bound is returned and ``reachable`` says where).
@@ -142,7 +149,8 @@ def solve_ik(
             the world x, y, z axes, metres per radian) with orientations; a zero weight frees that
             axis (e.g. (1, 1, 1, w, w, 0): the ee frame's tilt is held, its yaw free). Default:
             ones, and 0.1 m/rad for rotations.
-        q_start: (n,) posture the first point (and the batched guess) starts from; default q_rest.
+        q_start: (n,) posture the batched guess starts from and pulls towards (so a first point
+            it reaches is solved by q_start itself), the multi-start's first start; default q_rest.
         orientation_tolerance: orientation accuracy, radians.
         max_joint_step: largest move of any joint between consecutive solutions (rad; m for
             slides).
@@ -173,7 +181,7 @@ def solve_ik(
     problem = _Targets(kinematics, targets, rotations, weights)
     tol, otol = float(tolerance), float(orientation_tolerance)
 
-    guess = _batched_guess(problem, start, q_rest, limits, damping, null_gain, max_iter, tol, otol)
+    guess = _batched_guess(problem, start, start, limits, damping, null_gain, max_iter, tol, otol)
     q, position, error, o_error = guess
     step = torch.zeros(targets.shape[0], dtype=DTYPE)
     step[1:] = (q[1:] - q[:-1]).abs().amax(dim=-1)
@@ -194,9 +202,9 @@ def solve_ik(
     return result
 
 
-def _batched_guess(problem: _Targets, start, q_rest, limits, damping, null_gain, max_iter, tol, otol):
+def _batched_guess(problem: _Targets, start, pull, limits, damping, null_gain, max_iter, tol, otol):
     """Damped least squares of all points at once from ``start``, with the null-space pull to
-    ``q_rest``; stops when every point is within a tenth of the tolerances."""
+    ``pull``; stops when every point is within a tenth of the tolerances."""
     T = problem.positions.shape[0]
     q = start.expand(T, -1).clone()
     e, J, position, error, o_error = _first_residual(problem, q)
@@ -208,7 +216,7 @@ def _batched_guess(problem: _Targets, start, q_rest, limits, damping, null_gain,
         J_pinv = J.transpose(-1, -2) @ torch.linalg.solve(JJt, problem.eye)  # (T, n, m)
         dq = (J_pinv @ e.unsqueeze(-1)).squeeze(-1)
         null = eye_n - J_pinv @ J
-        dq = dq + null_gain * (null @ (q_rest - q).unsqueeze(-1)).squeeze(-1)
+        dq = dq + null_gain * (null @ (pull - q).unsqueeze(-1)).squeeze(-1)
         q = torch.clamp(q + dq, limits[0], limits[1])
         e, J, position, error, o_error = problem.residual(q)
     return q, position, error, o_error
@@ -241,44 +249,61 @@ class _PathFollower:
     def __call__(self, guess):
         """(q, position, error, orientation error, resolved) of the path, followed from the first
         point's guess. If it misses a point that some posture reaches (its guess, or a multi-start
-        anywhere in the limits), the path is followed again from each other posture the first
-        point's multi-start finds (most room to the limits first) until one misses nothing."""
-        best = self._follow(guess, None, None)
+        anywhere in the limits), the path is followed again from each such posture of that point,
+        backwards to the first point and forwards to the last, until a pass misses nothing."""
+        best = self._follow(guess, 0, None, None)
         missed = torch.nonzero(~((best[2] <= self.tol) & (best[3] <= self.otol))).flatten()
-        if missed.numel() == 0 or not self._reachable_anyhow(int(missed[0]), guess):
+        if missed.numel() == 0:
             return best
-        for first in self._first_postures(guess):
-            followed = self._follow(guess, first, 0)
-            if followed is not None:
-                return followed
+        f, T = int(missed[0]), guess[0].shape[0]
+        backwards = None
+        for anchor in self._postures_at(f, guess):
+            forward = self._follow(guess, f, anchor, 0)
+            if forward is None:
+                continue
+            backwards = backwards or self._reversed()
+            backward = backwards._follow(tuple(x.flip(0) for x in guess), T - 1 - f, anchor, 0)
+            if backward is not None:
+                return tuple(torch.cat([b.flip(0)[:f], a[f:]]) for a, b in zip(forward, backward))
         return best
 
-    def _reachable_anyhow(self, t, guess) -> bool:
-        """Whether some posture reaches point t (its guess, or a multi-start anywhere in the limits)."""
-        candidate = tuple(x[t] for x in guess) if guess[2][t] <= self.tol and guess[3][t] <= self.otol else \
-            self._multi_start(t, None, guess[0][t])[0]
-        return bool(candidate[2] <= self.tol and candidate[3] <= self.otol)
+    def _reversed(self):
+        """The follower of the same path taken from its last point to its first."""
+        follower = _PathFollower(self.problem.flipped(), self.limits, self.start, self.q_rest, self.tol, self.otol,
+                                 self.max_step, self.damping, self.null_gain, self.max_iter, self.n_restarts, 0)
+        follower.generator = self.generator
+        return follower
 
-    def _follow(self, guess, first, give_up):
-        """Follow the path from ``first`` (a solution of point 0; None: its guess or multi-start);
-        None as soon as more than ``give_up`` points are missed (None: never give up)."""
+    def _postures_at(self, t, guess):
+        """Distinct postures reaching point t: its guess if it does, then the multi-start's
+        (anywhere in the limits, most room to the limits first)."""
+        found = [tuple(x[t] for x in guess)] if guess[2][t] <= self.tol and guess[3][t] <= self.otol else []
+        for candidate in self._multi_start(t, None, guess[0][t]):
+            q, _, error, o_error = candidate
+            if not (error <= self.tol and o_error <= self.otol):
+                break
+            if all((q - other[0]).abs().max() > self.max_step for other in found):
+                found.append(candidate)
+        return found
+
+    def _follow(self, guess, start, anchor, give_up):
+        """Follow the path from point ``start`` on, its solution ``anchor`` (None: point 0 from
+        its guess or multi-start); None as soon as more than ``give_up`` points are missed (None:
+        never give up). Points before ``start`` keep their guess."""
         q, position, error, o_error = (x.clone() for x in guess)
         T = q.shape[0]
         resolved = torch.zeros(T, dtype=torch.bool)
+        if anchor is not None:
+            self._keep(start, anchor, q, position, error, o_error)
+            resolved[start] = True
         chunk = None  # (first index, solutions of the points from there)
         misses, missed_before = 0, False
-        for t in range(T):
+        for t in range(start + (anchor is not None), T):
             previous = q[t - 1] if t > 0 else None
-            if t == 0 and first is not None:
-                self._keep(0, first, q, position, error, o_error)
-                resolved[0] = True
-                continue
             candidate = tuple(x[t] for x in guess)
             if not self._fits(candidate, previous):
                 resolved[t] = True
-                candidate = self._resolve(t, previous, q, guess, chunk, missed_before)
-                chunk = candidate[1]
-                candidate = candidate[0]
+                candidate, chunk = self._resolve(t, previous, q, guess, chunk, missed_before)
             self._keep(t, candidate, q, position, error, o_error)
             missed_before = not (candidate[2] <= self.tol and candidate[3] <= self.otol)
             misses += missed_before
@@ -314,8 +339,9 @@ class _PathFollower:
 
     def _box(self, centre, reach):
         """Bounds (B, n) of the continuity boxes |q - centre| <= reach (B,) within the limits."""
-        lo = torch.maximum(self.limits[0], centre - reach[:, None])
-        hi = torch.minimum(self.limits[1], centre + reach[:, None])
+        reach = reach[:, None] * (1 - 1e-9)  # so that |q - centre| <= reach holds after rounding
+        lo = torch.maximum(self.limits[0], centre - reach)
+        hi = torch.minimum(self.limits[1], centre + reach)
         return lo, hi
 
     def _solve_chunk(self, rows, previous, velocity):
@@ -356,23 +382,11 @@ class _PathFollower:
         room = 1 - ((q - self.middle).abs() / half).where(self.limited, torch.zeros_like(q))
         return room.amin(dim=-1)
 
-    def _first_postures(self, guess):
-        """Other solutions of the first point than the one followed (distinct, reached)."""
-        candidates = self._multi_start(0, None, guess[0][0])
-        found = []
-        for candidate in candidates:
-            q, _, error, o_error = candidate
-            if not (error <= self.tol and o_error <= self.otol):
-                break
-            if all((q - other[0]).abs().max() > self.max_step for other in found):
-                found.append(candidate)
-        return found
-
     def _levenberg_marquardt(self, rows, q, lo, hi):
         """Solutions (q (B, n), position (B, 3), errors (B,), (B,)) of target ``rows`` (B,) from
         q (B, n) inside the bounds lo, hi (B, n): damped least-squares steps with a null-space pull
-        of the limited joints towards the middle of their range, each capped at the step bound;
-        a step that does not lower the residual is rejected and the damping raised."""
+        towards the start (weakened as the damping grows), each capped at the step bound; a step
+        that does not lower the residual is rejected and the damping raised."""
         problem = self.problem
         q = torch.minimum(torch.maximum(q, lo), hi)
         anchor = q.clone()
@@ -384,7 +398,7 @@ class _PathFollower:
             a = torch.nonzero(active).flatten()
             if a.numel() == 0:
                 break
-            pull = self.null_gain * (anchor[a] - q[a])
+            pull = (self.null_gain * self.damping / lam[a])[:, None] * (anchor[a] - q[a])  # fades as lam grows
             dq = _bounded_step(J[a], e[a], lam[a], q[a], lo[a], hi[a], problem.eye, pull)
             scale = torch.clamp(self.max_step / dq.abs().amax(dim=-1).clamp_min(1e-300), max=1.0)
             q_new = torch.minimum(torch.maximum(q[a] + scale[:, None] * dq, lo[a]), hi[a])
@@ -399,11 +413,6 @@ class _PathFollower:
             done = (error[a] <= 0.1 * self.tol) & (o_error[a] <= 0.1 * self.otol)
             active[a] = ~done & ~stalled & (lam[a] <= MAX_DAMPING)
         return q, position, error, o_error
-
-
-def _misses(followed, tol, otol) -> int:
-    _, _, error, o_error, _ = followed
-    return int((~((error <= tol) & (o_error <= otol))).sum())
 
 
 def _bounded_step(J, e, lam, q, lo, hi, eye, pull):

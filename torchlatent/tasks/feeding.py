@@ -14,6 +14,10 @@ A feeding scene is an MJCF file with the arm and these sites: ``bowl_center`` in
 (moved to the requested bowl position), ``mouth_approach`` (where demonstrations end, in front of
 the mouth) and ``start``, a box site spanning the demonstrations' start area; an optional
 keyframe ``rest`` gives IK's rest posture.
+
+The spoon of the shipped arms lies along the ee frame's z axis (handle to tip); its tilt is the
+angle between that axis and the world's downward vertical. With ``keep_level`` IK holds it
+vertical (yaw free) and a path whose tilt cannot stay under that bound is not executed.
 """
 
 from __future__ import annotations
@@ -37,6 +41,9 @@ DEFAULT_DEMOS = {"wam": ASSETS / "feeding" / "demos_wam.npz", "panda": ASSETS / 
 SCENE_SITES = ("bowl_center", "mouth_approach", "start")
 # Reward of an execution whose simulation diverged: as if the lowest point were 1 m away.
 PENALTY_REWARD = -1.0
+SPOON_AXIS = (0.0, 0.0, 1.0)  # in the ee frame
+DOWN = (0.0, 0.0, -1.0)
+LEVEL_WEIGHT = 0.1  # metres per radian of tilt in IK's residual
 
 
 def make_arm(robot: str = "wam", ee: str | None = None) -> Arm:
@@ -63,6 +70,10 @@ class FeedingTask(LowestPointMetrics):
         space: ``"cartesian"`` (r = 3 ee positions) or ``"joint"`` (r = n joint angles).
         robot: ``"wam"``, ``"panda"`` or the path of a feeding scene (see the module docstring).
         ee: the ee site or body of a scene file (default ``"ee"``).
+        keep_level: largest tilt of the spoon from the vertical, radians (0: not constrained).
+            IK then also targets a vertical spoon (its yaw free); a commanded path whose IK tilt
+            exceeds the bound anywhere is a failed rollout, and rollouts report ``tilt_rad``, the
+            executed path's largest tilt. Cartesian space only.
 
     Example:
         >>> task = FeedingTask(bowl=(0.55, 0.05, 0.02))
@@ -71,8 +82,15 @@ class FeedingTask(LowestPointMetrics):
     """
 
     def __init__(self, bowl=None, seed: int = 0, duration: float = 3.0, ik_tolerance: float = 1e-4,
-                 space: str = "cartesian", robot: str = "wam", ee: str | None = None):
+                 space: str = "cartesian", robot: str = "wam", ee: str | None = None, keep_level: float = 0.0):
         self.space = check_choice(space, "space", ("cartesian", "joint"))
+        if not (isinstance(keep_level, (int, float)) and 0 <= keep_level < np.pi):
+            raise ValueError(f"keep_level must be a tilt bound in [0, pi) radians (0: off), got {keep_level!r}")
+        if keep_level and space != "cartesian":
+            raise ValueError("keep_level needs space='cartesian': a joint-space path is executed as given")
+        self.keep_level = float(keep_level)
+        if self.keep_level:
+            self.metric_names = (*LowestPointMetrics.metric_names, "tilt_rad")
         self.robot = robot
         self.arm = make_arm(robot, ee)
         self.model, self.kinematics = self.arm.model, self.arm.kinematics
@@ -87,6 +105,7 @@ class FeedingTask(LowestPointMetrics):
         self.duration = float(duration)
         self.ik_tolerance = float(ik_tolerance)
         self.seed = int(seed)
+        self._level = self._level_orientation() if self.keep_level else None
         self.bowl = as_tensor(sites["bowl_center"] if bowl is None else bowl, "bowl", ndim=1)
         if self.bowl.shape != (3,):
             raise ValueError(f"bowl must be (x, y, z), got shape {tuple(self.bowl.shape)}")
@@ -136,8 +155,31 @@ class FeedingTask(LowestPointMetrics):
         return lowest_point_reward(self.ee_path(trajectory), self.bowl)[1]
 
     def solve_ik(self, ee_path: torch.Tensor, strict: bool = False) -> IKResult:
-        """IK of a (T, 3) ee path with this task's tolerance."""
-        return self.arm.ik(ee_path, tolerance=self.ik_tolerance, strict=strict)
+        """IK of a (T, 3) ee path with this task's tolerance (and, with ``keep_level``, a vertical
+        spoon, tilt within the bound)."""
+        if not self.keep_level:
+            return self.arm.ik(ee_path, tolerance=self.ik_tolerance, strict=strict)
+        level = self._level.expand(ee_path.shape[0], 3, 3)
+        return self.arm.ik(ee_path, level, (1.0, 1.0, 1.0, LEVEL_WEIGHT, LEVEL_WEIGHT, 0.0),
+                           tolerance=self.ik_tolerance, strict=strict, orientation_tolerance=self.keep_level)
+
+    def tilt(self, q) -> torch.Tensor:
+        """Tilt of the spoon from the vertical (...,), radians, at joint positions q (..., n)."""
+        axis = self.arm.rotation(q) @ torch.tensor(SPOON_AXIS, dtype=DTYPE)
+        return torch.acos(torch.clamp(axis @ torch.tensor(DOWN, dtype=DTYPE), -1.0, 1.0))
+
+    def _level_orientation(self) -> torch.Tensor:
+        """The ee orientation (3, 3) at the rest posture turned (about a horizontal axis) until
+        the spoon points straight down: IK's orientation target with ``keep_level``."""
+        rotation = self.arm.rotation(self.arm.q_rest)
+        axis, down = rotation @ torch.tensor(SPOON_AXIS, dtype=DTYPE), torch.tensor(DOWN, dtype=DTYPE)
+        turn = torch.linalg.cross(axis, down)
+        angle = torch.atan2(turn.norm(), axis @ down)
+        if turn.norm() < 1e-12:
+            return rotation
+        k = turn / turn.norm()
+        K = torch.tensor([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]], dtype=DTYPE)
+        return (torch.eye(3, dtype=DTYPE) + torch.sin(angle) * K + (1 - torch.cos(angle)) * K @ K) @ rotation
 
     def joint_path(self, trajectory) -> torch.Tensor:
         """(T, n) joint angles of a trajectory: IK of an ee path (the closest posture where out of
@@ -150,14 +192,18 @@ class FeedingTask(LowestPointMetrics):
     def rollout(self, trajectory) -> Rollout:
         """Execute a commanded trajectory in MuJoCo and score the executed ee path.
 
-        Cartesian points out of reach are commanded at the closest posture IK finds
-        (``info["ik_error_m"]`` is the largest miss). A diverging simulation returns
-        ``PENALTY_REWARD`` with a warning.
+        A Cartesian path that IK cannot follow (a point missed by more than ``ik_tolerance``, or
+        reachable only by a jump of the joints, or tilted beyond ``keep_level``) is not executed:
+        :class:`UnreachableError` names the first such point, and the learning loop records a
+        failed rollout with that reason as its ``error``. Otherwise ``info["ik_error_m"]`` is the
+        largest IK miss. A diverging simulation returns ``PENALTY_REWARD`` with a warning.
         """
         path = as_trajectory(trajectory, self.n_dof)
         info = {}
         if self.space == "cartesian":
             ik = self.solve_ik(path)
+            if not ik.reachable.all():
+                raise UnreachableError(f"IK cannot follow the commanded path, not executed: {ik.failure}")
             q_ref, commanded_ee, info["ik_error_m"] = ik.q, ik.position, ik.error.max().item()
         else:
             q_ref = self.joint_path(path)
@@ -172,6 +218,8 @@ class FeedingTask(LowestPointMetrics):
         reward, distance = lowest_point_reward(executed_ee, self.bowl)
         info["distance_m"] = distance
         info["tracking_error_m"] = (executed_ee - commanded_ee).norm(dim=-1).max().item()
+        if self.keep_level:
+            info["tilt_rad"] = self.tilt(measured).max().item()
         return Rollout(measured if self.space == "joint" else executed_ee, reward, info)
 
     def demonstrations(self, n: int = 50, n_steps: int = 150, seed: int | None = None) -> torch.Tensor:
@@ -227,14 +275,15 @@ class FeedingTask(LowestPointMetrics):
             return torch.from_numpy(archive["joints" if self.space == "joint" else "demos"]).to(DTYPE)
 
 
-def make_default_demos(path, n: int = 50, seed: int = 0, robot: str = "wam") -> torch.Tensor:
-    """Generate feeding demos on ``robot`` (its scene's bowl, ``seed``) and write them to ``path``.
+def make_default_demos(path, n: int = 50, seed: int = 0, robot: str = "wam", ee: str | None = None) -> torch.Tensor:
+    """Generate feeding demos on ``robot`` (its scene's bowl, ``seed``; ``ee`` of a scene file)
+    and write them to ``path``.
 
     The file holds ``demos`` (N, T, 3) ee paths and ``joints`` (N, T, n), the same executions'
     measured joint angles. Returns the ee paths.
     """
-    joints = FeedingTask(seed=seed, space="joint", robot=robot).demonstrations(n)
-    task = FeedingTask(seed=seed, robot=robot)
+    joints = FeedingTask(seed=seed, space="joint", robot=robot, ee=ee).demonstrations(n)
+    task = FeedingTask(seed=seed, robot=robot, ee=ee)
     demos = task.arm.fk(joints)
     np.savez_compressed(path, demos=demos.numpy(), joints=joints.numpy(), bowl=task.bowl.numpy(), seed=seed,
                         duration=task.duration)

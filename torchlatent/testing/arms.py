@@ -1,6 +1,6 @@
 """Random serial arms as MJCF files, and smooth joint paths inside their limits.
 
-An arm of ``random_arm_xml(seed)`` is a chain of 5-7 hinge joints that no one tuned: link
+An arm of ``random_arm_xml(seed)`` is a chain of 5 + seed % 3 hinge joints that no one tuned: link
 lengths 0.08-0.35 m along random directions, each body turned by random Euler angles, joint
 axes random unit vectors, joints limited (random ranges of 1-5.6 rad, not centred on zero) or
 continuous, joint ``pos`` offsets, capsule links with mass, and the ee either a site on the last
@@ -27,7 +27,7 @@ from .._checks import DTYPE
 def random_arm_xml(seed: int) -> tuple[str, str]:
     """(MJCF text, ee name) of a random arm; see the module docstring."""
     rng = np.random.default_rng(seed)
-    n = int(rng.integers(5, 8))
+    n = 5 + seed % 3
     site_ee = bool(rng.integers(2))
     fmt = lambda v: " ".join(f"{x:.6f}" for x in v)
     lines, closing = [], []
