@@ -93,23 +93,25 @@ class _Targets:
         return _Targets(self.kinematics, self.positions.flip(0), None if self.rotations is None else
                         self.rotations.flip(0), self.weights)
 
-    def residual(self, q: torch.Tensor, rows: torch.Tensor | None = None):
+    def residual(self, q: torch.Tensor, rows: torch.Tensor | None = None, lazy: bool = False):
         """e (B, m), J (B, m, n), ee position (B, 3), position error (B,) and orientation error
-        (B,) (zeros without orientation targets) at q (B, n) for the target ``rows`` (B,)."""
+        (B,) (zeros without orientation targets) at q (B, n) for the target ``rows`` (B,);
+        ``lazy``: a function returning J instead of J."""
         targets = self.positions if rows is None else self.positions[rows]
         if self.rotations is None:
-            position, J = self.kinematics.position_and_jacobian(q)
+            position, jacobian = self.kinematics.position_then_jacobian(q)
             e = targets - position
             position_error = (e if self.weights is None else e * self.position_axes).norm(dim=-1)
             if self.weights is not None:
-                e, J = e * self.weights, J * self.weights[:, None]
-            return e, J, position, position_error, torch.zeros_like(position_error)
+                e, unweighted = e * self.weights, jacobian
+                jacobian = lambda: unweighted() * self.weights[:, None]
+            return e, jacobian if lazy else jacobian(), position, position_error, torch.zeros_like(position_error)
         position, rotation, J = self.kinematics.pose_and_jacobian(q)
         wanted = self.rotations if rows is None else self.rotations[rows]
         e_p = targets - position
         e_o = matrix_to_axis_angle(wanted @ rotation.transpose(-1, -2))  # world frame, radians
-        e = torch.cat([e_p, e_o], dim=-1) * self.weights
-        return (e, J * self.weights[:, None], position, (e_p * self.position_axes).norm(dim=-1),
+        e, J = torch.cat([e_p, e_o], dim=-1) * self.weights, J * self.weights[:, None]
+        return (e, (lambda: J) if lazy else J, position, (e_p * self.position_axes).norm(dim=-1),
                 (e_o * self.orientation_axes).norm(dim=-1))
 
 
@@ -212,25 +214,26 @@ def _batched_guess(problem: _Targets, start, pull, limits, damping, null_gain, m
     for _ in range(max_iter):
         if error.max() <= 0.1 * tol and o_error.max() <= 0.1 * otol:
             break
+        J = J()  # the Jacobian of this pass, only once it is needed
         JJt = J @ J.transpose(-1, -2) + damping**2 * problem.eye
         J_pinv = J.transpose(-1, -2) @ torch.linalg.solve(JJt, problem.eye)  # (T, n, m)
         dq = (J_pinv @ e.unsqueeze(-1)).squeeze(-1)
         null = eye_n - J_pinv @ J
         dq = dq + null_gain * (null @ (pull - q).unsqueeze(-1)).squeeze(-1)
         q = torch.clamp(q + dq, limits[0], limits[1])
-        e, J, position, error, o_error = problem.residual(q)
+        e, J, position, error, o_error = problem.residual(q, lazy=True)
     return q, position, error, o_error
 
 
 def _first_residual(problem: _Targets, q):
     """The residual at q (T, n), whose rows are all one posture: FK of one row, broadcast (a
     row's FK does not depend on the batch it is computed in)."""
-    e, J, position, error, o_error = problem.residual(q[:1], torch.zeros(1, dtype=torch.long))
     T = q.shape[0]
     if problem.rotations is None and problem.weights is None:
+        _, J, position, _, _ = problem.residual(q[:1], torch.zeros(1, dtype=torch.long))
         e = problem.positions - position  # the targets differ between rows; the pose does not
-        return e, J.expand(T, -1, -1), position.expand(T, -1), e.norm(dim=-1), torch.zeros(T, dtype=DTYPE)
-    return problem.residual(q)
+        return e, lambda: J.expand(T, -1, -1), position.expand(T, -1), e.norm(dim=-1), torch.zeros(T, dtype=DTYPE)
+    return problem.residual(q, lazy=True)
 
 
 class _PathFollower:

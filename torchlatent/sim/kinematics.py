@@ -31,6 +31,7 @@ class ArmKinematics:
     def __init__(self, model: mujoco.MjModel, ee: str):
         self.chain = pk.SerialChain(pk.Chain(_chain_frames(model, ee)), _END).to(dtype=DTYPE)
         self.n_joints = len(self.chain.get_joint_parameter_names())
+        self._ee = int(self.chain.get_frame_indices(_END)[0])
 
     def _flat(self, q) -> tuple[torch.Tensor, tuple]:
         q = torch.as_tensor(q, dtype=DTYPE)
@@ -41,7 +42,7 @@ class ArmKinematics:
     def position(self, q) -> torch.Tensor:
         """ee position (..., 3) of joint positions q (..., n), metres in the world frame."""
         flat, batch = self._flat(q)
-        return self.chain.forward_kinematics(flat).get_matrix()[:, :3, 3].reshape(*batch, 3)
+        return self.chain.forward_kinematics_tensor(flat)[self._ee][:, :3, 3].reshape(*batch, 3)
 
     def jacobian(self, q) -> torch.Tensor:
         """Positional Jacobian d ee / d q: (..., 3, n)."""
@@ -54,10 +55,24 @@ class ArmKinematics:
         J, pose = self.chain.jacobian(flat, ret_eef_pose=True)
         return pose[:, :3, 3].reshape(*batch, 3), J[:, :3, :].reshape(*batch, 3, self.n_joints)
 
+    def position_then_jacobian(self, q):
+        """ee position (..., 3) of q (..., n), and a function returning the positional Jacobian
+        (..., 3, n) from the same forward pass, for loops that may stop before they need it
+        (the same numbers as :meth:`position_and_jacobian`)."""
+        flat, batch = self._flat(q)
+        transforms = self.chain.forward_kinematics_tensor(flat)
+        position = transforms[self._ee][:, :3, 3].reshape(*batch, 3)
+
+        def jacobian() -> torch.Tensor:
+            J = self.chain.jacobian_tensor(flat, all_transforms=transforms)
+            return J[:, :3, :].reshape(*batch, 3, self.n_joints)
+
+        return position, jacobian
+
     def rotation(self, q) -> torch.Tensor:
         """ee orientation (..., 3, 3): its frame's axes as columns, world frame."""
         flat, batch = self._flat(q)
-        return self.chain.forward_kinematics(flat).get_matrix()[:, :3, :3].reshape(*batch, 3, 3)
+        return self.chain.forward_kinematics_tensor(flat)[self._ee][:, :3, :3].reshape(*batch, 3, 3)
 
     def pose_and_jacobian(self, q) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Position (..., 3), orientation (..., 3, 3) and the geometric Jacobian (..., 6, n) (linear
