@@ -16,6 +16,11 @@ A path of T targets (positions, optionally orientations) is solved in two passes
    raises the error is rejected and the damping raised (an iteration never overshoots), and joints
    held at a bound drop out of the step. A point that still misses gets a multi-start: the previous
    solution and ``n_restarts`` postures drawn uniformly in its box (seeded); the best is kept.
+   After a missed point the next ones get ``QUICK_ITER`` iterations until one is reached again
+   (an unreachable stretch costs little; a point just after it may be reported missed). When a
+   point is missed that some posture reaches (its guess, or a multi-start anywhere in the
+   limits), the path is followed again from each such posture, backwards to the first point and
+   forwards to the last, until a pass misses nothing.
 
 What is guaranteed: no joint moves more than ``max_joint_step`` between consecutive solutions
 (the first point is free) and every solution lies within the limits. A point not reached within
@@ -40,6 +45,7 @@ from .kinematics import ArmKinematics
 CHUNK = 10  # points re-solved together by path following
 DEFAULT_ORIENTATION_WEIGHT = 0.1  # metres per radian: 1 rad of orientation error counts as 10 cm
 MAX_DAMPING = 1e3  # Levenberg-Marquardt gives a point up once its damping grows beyond this
+QUICK_ITER = 10  # iterations of the points after a missed one, until one is reached again
 STALL = 1e-6  # ... or once a step lowers its squared residual by less than this fraction
 
 
@@ -315,16 +321,17 @@ class _PathFollower:
         return q, position, error, o_error, resolved
 
     def _resolve(self, t, previous, q, guess, chunk, missed_before):
-        """(solution of point t, chunk in use) when its guess does not fit: the current chunk's,
+        """(solution of point t, chunk in use) when its guess does not fit: the current chunk's
+        (after a missed point, even if it misses too, as long as it stays within the step bound),
         else a new chunk's, else (unless the point before was missed too) the multi-start's best."""
         if chunk is not None and chunk[0] < t < chunk[0] + chunk[1][0].shape[0]:
             candidate = tuple(x[t - chunk[0]] for x in chunk[1])
-            if self._fits(candidate, previous):
+            if self._fits(candidate, previous) or (missed_before and self._continues(candidate, previous)):
                 return candidate, chunk
         if t > 0:
             rows = torch.arange(t, min(t + CHUNK, q.shape[0]))
             velocity = q[t - 1] - q[t - 2] if t > 1 else torch.zeros_like(previous)
-            chunk = (t, self._solve_chunk(rows, previous, velocity))
+            chunk = (t, self._solve_chunk(rows, previous, velocity, QUICK_ITER if missed_before else self.max_iter))
             candidate = tuple(x[0] for x in chunk[1])
             if self._fits(candidate, previous) or missed_before:
                 return candidate, chunk
@@ -335,6 +342,9 @@ class _PathFollower:
         if not (error <= self.tol and o_error <= self.otol):
             return False
         return previous is None or bool((q - previous).abs().max() <= self.max_step)
+
+    def _continues(self, candidate, previous) -> bool:
+        return bool((candidate[0] - previous).abs().max() <= self.max_step)
 
     @staticmethod
     def _keep(t, candidate, q, position, error, o_error):
@@ -347,13 +357,13 @@ class _PathFollower:
         hi = torch.minimum(self.limits[1], centre + reach)
         return lo, hi
 
-    def _solve_chunk(self, rows, previous, velocity):
+    def _solve_chunk(self, rows, previous, velocity, max_iter):
         """Solutions of points ``rows``, warm-started from ``previous`` moved on by the path's
         last joint velocity (per point), the k-th within k steps of ``previous``."""
         k = torch.arange(1, rows.shape[0] + 1, dtype=DTYPE)
         centre = previous.expand(rows.shape[0], -1)
         lo, hi = self._box(centre, k * self.max_step)
-        return self._levenberg_marquardt(rows, centre + k[:, None] * velocity, lo, hi)
+        return self._levenberg_marquardt(rows, centre + k[:, None] * velocity, lo, hi, max_iter)
 
     def _multi_start(self, t, previous, guess):
         """Candidates for point t, best first: LM from the previous solution and ``n_restarts``
@@ -373,7 +383,7 @@ class _PathFollower:
         count = starts.shape[0]
         rows = torch.full((count,), t, dtype=torch.long)
         q, position, error, o_error = self._levenberg_marquardt(rows, starts, lo.expand(count, -1),
-                                                                hi.expand(count, -1))
+                                                                hi.expand(count, -1), self.max_iter)
         reached = (error <= self.tol) & (o_error <= self.otol)
         score = torch.where(reached, -self._room(q), error / self.tol + o_error / self.otol)
         order = sorted(range(count), key=lambda i: (not bool(reached[i]), float(score[i])))
@@ -385,7 +395,7 @@ class _PathFollower:
         room = 1 - ((q - self.middle).abs() / half).where(self.limited, torch.zeros_like(q))
         return room.amin(dim=-1)
 
-    def _levenberg_marquardt(self, rows, q, lo, hi):
+    def _levenberg_marquardt(self, rows, q, lo, hi, max_iter):
         """Solutions (q (B, n), position (B, 3), errors (B,), (B,)) of target ``rows`` (B,) from
         q (B, n) inside the bounds lo, hi (B, n): damped least-squares steps with a null-space pull
         towards the start (weakened as the damping grows), each capped at the step bound; a step
@@ -397,7 +407,7 @@ class _PathFollower:
         cost = (e * e).sum(dim=-1)
         lam = torch.full((q.shape[0],), float(self.damping), dtype=DTYPE)
         active = ~((error <= 0.1 * self.tol) & (o_error <= 0.1 * self.otol))
-        for _ in range(self.max_iter):
+        for _ in range(max_iter):
             a = torch.nonzero(active).flatten()
             if a.numel() == 0:
                 break
