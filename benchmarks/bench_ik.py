@@ -47,9 +47,9 @@ def evaluate(arm: Arm, n_paths: int, n_points: int, seed: int) -> dict:
         steps.append(result.step.max())
         resolved += int(result.resolved.sum())
     errors = torch.cat(errors)
-    return {"points": errors.numel(), "within_0.1mm": int((errors <= 1e-4).sum()), "within_1mm": int((errors <= 1e-3).sum()),
-            "worst_m": errors.max().item(), "max_step": max(s.item() for s in steps), "resolved": resolved, "times": times,
-            "passes": passes}
+    return {"points": errors.numel(), "within_0.1mm": int((errors <= 1e-4).sum()),
+            "within_1mm": int((errors <= 1e-3).sum()), "worst_m": errors.max().item(),
+            "max_step": max(s.item() for s in steps), "resolved": resolved, "times": times, "passes": passes}
 
 
 def main():
@@ -63,8 +63,8 @@ def main():
     directory = tempfile.mkdtemp()
     arms = [(f"random{s}", lambda s=s: Arm.from_mjcf(*write_random_arm(directory, s)), s) for s in range(args.arms)]
     arms += [("wam", Arm.wam, 0), ("panda", Arm.panda, 0)]
-    total = {"points": 0, "within_0.1mm": 0, "within_1mm": 0, "worst_m": 0.0, "max_step": 0.0, "resolved": 0, "times": [],
-             "passes": []}
+    total = {"points": 0, "within_0.1mm": 0, "within_1mm": 0, "worst_m": 0.0, "max_step": 0.0, "resolved": 0,
+             "times": [], "passes": []}
     for name, make, seed in arms:
         arm = make()
         m = evaluate(arm, args.paths, args.points, seed)

@@ -101,7 +101,8 @@ def test_orientation_targets_as_matrices_and_quaternions(wam):
     for result in (by_matrix, by_quaternion):
         assert result.reachable.all(), result.failure
         assert result.error.max() <= 1e-4 and result.orientation_error.max() <= 1e-3
-        angle = torch.arccos(torch.clamp((torch.einsum("tij,tij->t", wam.rotation(result.q), rotations) - 1) / 2, -1, 1))
+        trace = torch.einsum("tij,tij->t", wam.rotation(result.q), rotations)
+        angle = torch.arccos(torch.clamp((trace - 1) / 2, -1, 1))
         assert angle.max() < 2e-3
     assert (by_matrix.q - by_quaternion.q).abs().max() < 1e-4  # the same solutions up to rounding
 

@@ -16,7 +16,8 @@ from torchlatent.testing import random_arm_xml, random_joint_path, write_random_
 DTYPE = torch.float64
 DEFAULT_SEEDS = [0, 1]
 SLOW_SEEDS = list(range(2, 10))
-ARMS = ([("random", s) for s in DEFAULT_SEEDS] + [pytest.param(("random", s), marks=pytest.mark.slow) for s in SLOW_SEEDS]
+ARMS = ([("random", s) for s in DEFAULT_SEEDS]
+        + [pytest.param(("random", s), marks=pytest.mark.slow) for s in SLOW_SEEDS]
         + [("wam", None), ("panda", None)])
 
 

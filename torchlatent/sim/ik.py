@@ -454,7 +454,7 @@ def _failure(result: IKResult, targets, tol, otol, max_step, guess) -> str:
                f"{100 * worst:.1f} cm off at worst")
     if result.orientation_error is not None:
         message += f", orientation {math.degrees(result.orientation_error[bad].max().item()):.1f} deg off at worst"
-    message += f"; tolerances {tol:g} m, {otol:g} rad"
+    message += f"; tolerance {tol:g} m" + ("" if result.orientation_error is None else f", {otol:g} rad")
     if first > 0:
         message += f"; no joint may move more than {max_step:g} between consecutive points"
         q_guess, _, error, o_error = (x[first] for x in guess)

@@ -47,7 +47,8 @@ def random_arm_xml(seed: int) -> tuple[str, str]:
         indent = "  " * (j + 2)
         lines.append(f'{indent}<body name="link{j}" pos="{fmt(offset)}" euler="{fmt(euler)}">')
         lines.append(f'{indent}  <joint name="j{j}" axis="{fmt(axis)}" pos="{fmt(joint_pos)}"{limit}/>')
-        lines.append(f'{indent}  <geom type="capsule" fromto="0 0 0 {fmt(link)}" size="0.02" mass="{1.5 - 0.15 * j:.3f}"/>')
+        mass = 1.5 - 0.15 * j
+        lines.append(f'{indent}  <geom type="capsule" fromto="0 0 0 {fmt(link)}" size="0.02" mass="{mass:.3f}"/>')
         closing.append(f"{indent}</body>")
         offset = link
     indent = "  " * (n + 2)
@@ -55,7 +56,8 @@ def random_arm_xml(seed: int) -> tuple[str, str]:
         lines.append(f'{indent}<site name="tip" pos="{fmt(offset)}"/>')
         ee = "tip"
     else:
-        lines.append(f'{indent}<body name="hand" pos="{fmt(offset)}"><geom type="sphere" size="0.02" mass="0.1"/></body>')
+        hand = '<geom type="sphere" size="0.02" mass="0.1"/>'
+        lines.append(f'{indent}<body name="hand" pos="{fmt(offset)}">{hand}</body>')
         ee = "hand"
     body = "\n".join(lines + closing[::-1])
     xml = f"""<mujoco model="random_arm_{seed}">
