@@ -82,9 +82,10 @@ def test_demos_command_writes_to_the_working_directory(tmp_path, monkeypatch):
 
     written = []
 
-    def fake_make_default_demos(path, n, seed):
+    def fake_make_default_demos(path, n, seed, robot, ee):
         import torch
 
+        assert (robot, ee) == ("wam", None)  # the defaults of --robot and --ee
         written.append(Path(path))
         return torch.zeros(n, 150, 3)
 

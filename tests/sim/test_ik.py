@@ -107,6 +107,17 @@ def test_orientation_targets_as_matrices_and_quaternions(wam):
     assert (by_matrix.q - by_quaternion.q).abs().max() < 1e-4  # the same solutions up to rounding
 
 
+def test_full_poses_are_followed_where_the_guess_jumps(tmp_path):
+    """Position and orientation targets on a random 7-joint arm: path following in 6-D."""
+    arm = Arm.from_mjcf(*write_random_arm(tmp_path, 8))
+    for seed in (50, 51):
+        q_path = random_joint_path(arm.joint_limits, 60, seed=seed)
+        result = arm.ik(arm.fk(q_path), arm.rotation(q_path))
+        assert result.resolved.any()  # the batched guess alone does not do
+        assert result.reachable.all(), result.failure
+        assert result.orientation_error.max() <= 1e-3 and result.step.max() <= 0.25
+
+
 def test_a_zero_weight_frees_an_axis(wam):
     """(1, 1, 1, w, w, 0): the spoon's tilt is held, its rotation about the vertical is free."""
     level = wam.rotation(wam.q_rest)

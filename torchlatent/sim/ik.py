@@ -15,7 +15,8 @@ A path of T targets (positions, optionally orientations) is solved in two passes
    and the joint limits: an iteration moves no joint more than ``max_joint_step``, a step that
    raises the error is rejected and the damping raised (an iteration never overshoots), and joints
    held at a bound drop out of the step. A point that still misses gets a multi-start: the previous
-   solution and ``n_restarts`` postures drawn uniformly in its box (seeded); the best is kept.
+   solution and ``n_restarts`` postures drawn uniformly in its box (seeded); the best is kept
+   (the first point: q_start, q_rest and 4 n_restarts postures anywhere in the limits).
    After a missed point the next ones get ``QUICK_ITER`` iterations until one is reached again
    (an unreachable stretch costs little; a point just after it may be reported missed). When a
    point is missed that some posture reaches (its guess, or a multi-start anywhere in the
@@ -45,6 +46,7 @@ from .kinematics import ArmKinematics
 CHUNK = 10  # points re-solved together by path following
 DEFAULT_ORIENTATION_WEIGHT = 0.1  # metres per radian: 1 rad of orientation error counts as 10 cm
 MAX_DAMPING = 1e3  # Levenberg-Marquardt gives a point up once its damping grows beyond this
+GLOBAL_STARTS = 4  # a search anywhere in the limits draws this many times n_restarts postures
 QUICK_ITER = 10  # iterations of the points after a missed one, until one is reached again
 STALL = 1e-6  # ... or once a step lowers its squared residual by less than this fraction
 
@@ -367,8 +369,9 @@ class _PathFollower:
 
     def _multi_start(self, t, previous, guess):
         """Candidates for point t, best first: LM from the previous solution and ``n_restarts``
-        random postures in its continuity box (t > 0), or from q_start, q_rest, the guess and
-        random postures anywhere in the limits (t = 0; unlimited joints within a turn of q_start).
+        random postures in its continuity box (``previous`` given), or from q_start, q_rest, the
+        guess and GLOBAL_STARTS * n_restarts random postures anywhere in the limits (unlimited
+        joints within a turn of q_start).
         Returns a list of (q, position, error, orientation error)."""
         n = self.limits.shape[1]
         if previous is None:
@@ -378,7 +381,8 @@ class _PathFollower:
             centre, reach = previous, self.max_step
             fixed = [previous]
         lo, hi = self._box(centre[None], torch.tensor([reach], dtype=DTYPE))
-        u = torch.rand(self.n_restarts, n, generator=self.generator, dtype=DTYPE)
+        n_random = self.n_restarts * (GLOBAL_STARTS if previous is None else 1)
+        u = torch.rand(n_random, n, generator=self.generator, dtype=DTYPE)
         starts = torch.cat([torch.stack(fixed), lo + (hi - lo) * u])
         count = starts.shape[0]
         rows = torch.full((count,), t, dtype=torch.long)
