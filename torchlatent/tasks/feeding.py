@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from pytorch_kinematics.transforms.rotation_conversions import axis_angle_to_matrix
+from pytorch_kinematics.transforms.rotation_conversions import axis_and_angle_to_matrix_33
 
 from .._checks import DTYPE, as_tensor, as_trajectory, check_choice, check_positive_int
 from ..sim.arm import Arm
@@ -176,10 +176,10 @@ class FeedingTask(LowestPointMetrics):
         axis, down = rotation @ torch.tensor(SPOON_AXIS, dtype=DTYPE), torch.tensor(DOWN, dtype=DTYPE)
         turn = torch.linalg.cross(axis, down)
         if turn.norm() < 1e-12:  # vertical already: pointing down, or up (then half a turn about x)
-            turn = torch.tensor([0.0 if axis @ down > 0 else 1.0, 0.0, 0.0], dtype=DTYPE)
-            return axis_angle_to_matrix(torch.pi * turn) @ rotation
+            angle = torch.tensor(0.0 if axis @ down > 0 else torch.pi, dtype=DTYPE)
+            return axis_and_angle_to_matrix_33(torch.tensor([1.0, 0.0, 0.0], dtype=DTYPE), angle) @ rotation
         angle = torch.atan2(turn.norm(), axis @ down)
-        return axis_angle_to_matrix(turn / turn.norm() * angle) @ rotation
+        return axis_and_angle_to_matrix_33(turn / turn.norm(), angle) @ rotation
 
     def joint_path(self, trajectory) -> torch.Tensor:
         """(T, n) joint angles of a trajectory: IK of an ee path (the closest posture where out of
