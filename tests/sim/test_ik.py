@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 import torch
-from pytorch_kinematics.transforms import matrix_to_quaternion
 
 from torchlatent.cli import main
 from torchlatent.sim import Arm
@@ -94,6 +93,8 @@ def test_q_start_and_same_seed_same_result(tmp_path):
 
 
 def test_orientation_targets_as_matrices_and_quaternions(wam):
+    from pytorch_kinematics.transforms import matrix_to_quaternion  # (imports mujoco: after torchlatent.sim)
+
     q_path = random_joint_path(wam.joint_limits, 30, seed=3, spread=0.5)
     positions, rotations = wam.fk(q_path), wam.rotation(q_path)
     by_matrix = wam.ik(positions, rotations)

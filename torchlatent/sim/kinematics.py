@@ -3,11 +3,14 @@ MuJoCo model."""
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 import pytorch_kinematics as pk
 import torch
 from pytorch_kinematics.transforms import Transform3d
+from pytorch_kinematics.transforms.rotation_conversions import axis_and_angle_to_matrix_33
 
 from .._checks import DTYPE
 
@@ -84,6 +87,22 @@ class ArmKinematics:
 
 
 _END = "__ee__"
+
+
+def turned_onto(rotation: torch.Tensor, axis: torch.Tensor, direction: torch.Tensor) -> torch.Tensor:
+    """``rotation`` (3, 3) turned by the smallest rotation that takes its frame's ``axis`` (3,)
+    onto the world ``direction`` (3,), both unit vectors (half a turn about a normal to them if
+    they point opposite ways)."""
+    current = rotation @ axis
+    turn = torch.linalg.cross(current, direction)
+    if turn.norm() < 1e-12:  # parallel already, or opposite: half a turn about a normal
+        if current @ direction > 0:
+            return rotation
+        normal = torch.linalg.cross(current, torch.eye(3, dtype=rotation.dtype)[int(current.abs().argmin())])
+        return axis_and_angle_to_matrix_33(normal / normal.norm(), torch.tensor(math.pi, dtype=rotation.dtype)) \
+            @ rotation
+    angle = torch.atan2(turn.norm(), current @ direction)
+    return axis_and_angle_to_matrix_33(turn / turn.norm(), angle) @ rotation
 
 
 def chain_bodies(model: mujoco.MjModel, body: int) -> list[int]:

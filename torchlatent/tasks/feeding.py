@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from pytorch_kinematics.transforms.rotation_conversions import axis_and_angle_to_matrix_33
 
 from .._checks import DTYPE, as_tensor, as_trajectory, check_choice, check_positive_int
 from ..sim.arm import Arm
 from ..sim.ik import IKResult, UnreachableError
+from ..sim.kinematics import turned_onto
 from ..sim.model import ASSETS, has_body, site_positions
 from ..task import Rollout
 from .feeding_reward import LowestPointMetrics, lowest_point_reward
@@ -172,14 +172,8 @@ class FeedingTask(LowestPointMetrics):
     def _level_orientation(self) -> torch.Tensor:
         """The ee orientation (3, 3) at the rest posture turned (about a horizontal axis) until
         the spoon points straight down: IK's orientation target with ``keep_level``."""
-        rotation = self.arm.rotation(self.arm.q_rest)
-        axis, down = rotation @ torch.tensor(SPOON_AXIS, dtype=DTYPE), torch.tensor(DOWN, dtype=DTYPE)
-        turn = torch.linalg.cross(axis, down)
-        if turn.norm() < 1e-12:  # vertical already: pointing down, or up (then half a turn about x)
-            angle = torch.tensor(0.0 if axis @ down > 0 else torch.pi, dtype=DTYPE)
-            return axis_and_angle_to_matrix_33(torch.tensor([1.0, 0.0, 0.0], dtype=DTYPE), angle) @ rotation
-        angle = torch.atan2(turn.norm(), axis @ down)
-        return axis_and_angle_to_matrix_33(turn / turn.norm(), angle) @ rotation
+        return turned_onto(self.arm.rotation(self.arm.q_rest), torch.tensor(SPOON_AXIS, dtype=DTYPE),
+                           torch.tensor(DOWN, dtype=DTYPE))
 
     def joint_path(self, trajectory) -> torch.Tensor:
         """(T, n) joint angles of a trajectory: IK of an ee path (the closest posture where out of
