@@ -3,11 +3,14 @@ MuJoCo model."""
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 import pytorch_kinematics as pk
 import torch
 from pytorch_kinematics.transforms import Transform3d
+from pytorch_kinematics.transforms.rotation_conversions import axis_and_angle_to_matrix_33
 
 from torchlatent._checks import DTYPE
 
@@ -15,7 +18,7 @@ PK_JOINT_TYPES = {int(mujoco.mjtJoint.mjJNT_HINGE): "revolute", int(mujoco.mjtJo
 
 
 class ArmKinematics:
-    """Batched, differentiable position and positional Jacobian of one site or body.
+    """Batched, differentiable pose and Jacobian of one site or body.
 
     The chain runs from the world body through the ancestors of ``ee``; every joint on it must be
     a hinge or a slide (remove or weld the others first). Joint ``pos`` and ``ref`` are honoured
@@ -31,6 +34,7 @@ class ArmKinematics:
     def __init__(self, model: mujoco.MjModel, ee: str):
         self.chain = pk.SerialChain(pk.Chain(_chain_frames(model, ee)), _END).to(dtype=DTYPE)
         self.n_joints = len(self.chain.get_joint_parameter_names())
+        self._ee = int(self.chain.get_frame_indices(_END)[0])
 
     def _flat(self, q) -> tuple[torch.Tensor, tuple]:
         q = torch.as_tensor(q, dtype=DTYPE)
@@ -41,7 +45,7 @@ class ArmKinematics:
     def position(self, q) -> torch.Tensor:
         """ee position (..., 3) of joint positions q (..., n), metres in the world frame."""
         flat, batch = self._flat(q)
-        return self.chain.forward_kinematics(flat).get_matrix()[:, :3, 3].reshape(*batch, 3)
+        return self.chain.forward_kinematics_tensor(flat)[self._ee][:, :3, 3].reshape(*batch, 3)
 
     def jacobian(self, q) -> torch.Tensor:
         """Positional Jacobian d ee / d q: (..., 3, n)."""
@@ -54,8 +58,51 @@ class ArmKinematics:
         J, pose = self.chain.jacobian(flat, ret_eef_pose=True)
         return pose[:, :3, 3].reshape(*batch, 3), J[:, :3, :].reshape(*batch, 3, self.n_joints)
 
+    def position_then_jacobian(self, q):
+        """ee position (..., 3) of q (..., n), and a function returning the positional Jacobian
+        (..., 3, n) from the same forward pass, for loops that may stop before they need it
+        (the same numbers as :meth:`position_and_jacobian`)."""
+        flat, batch = self._flat(q)
+        transforms = self.chain.forward_kinematics_tensor(flat)
+        position = transforms[self._ee][:, :3, 3].reshape(*batch, 3)
+
+        def jacobian() -> torch.Tensor:
+            J = self.chain.jacobian_tensor(flat, all_transforms=transforms)
+            return J[:, :3, :].reshape(*batch, 3, self.n_joints)
+
+        return position, jacobian
+
+    def rotation(self, q) -> torch.Tensor:
+        """ee orientation (..., 3, 3): its frame's axes as columns, world frame."""
+        flat, batch = self._flat(q)
+        return self.chain.forward_kinematics_tensor(flat)[self._ee][:, :3, :3].reshape(*batch, 3, 3)
+
+    def pose_and_jacobian(self, q) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Position (..., 3), orientation (..., 3, 3) and the geometric Jacobian (..., 6, n) (linear
+        rows, then angular rows, world frame) from one forward pass."""
+        flat, batch = self._flat(q)
+        J, pose = self.chain.jacobian(flat, ret_eef_pose=True)
+        return (pose[:, :3, 3].reshape(*batch, 3), pose[:, :3, :3].reshape(*batch, 3, 3),
+                J.reshape(*batch, 6, self.n_joints))
+
 
 _END = "__ee__"
+
+
+def turned_onto(rotation: torch.Tensor, axis: torch.Tensor, direction: torch.Tensor) -> torch.Tensor:
+    """``rotation`` (3, 3) turned by the smallest rotation that takes its frame's ``axis`` (3,)
+    onto the world ``direction`` (3,), both unit vectors (half a turn about a normal to them if
+    they point opposite ways)."""
+    current = rotation @ axis
+    turn = torch.linalg.cross(current, direction)
+    if turn.norm() < 1e-12:  # parallel already, or opposite: half a turn about a normal
+        if current @ direction > 0:
+            return rotation
+        normal = torch.linalg.cross(current, torch.eye(3, dtype=rotation.dtype)[int(current.abs().argmin())])
+        return axis_and_angle_to_matrix_33(normal / normal.norm(), torch.tensor(math.pi, dtype=rotation.dtype)) \
+            @ rotation
+    angle = torch.atan2(turn.norm(), current @ direction)
+    return axis_and_angle_to_matrix_33(turn / turn.norm(), angle) @ rotation
 
 
 def chain_bodies(model: mujoco.MjModel, body: int) -> list[int]:
