@@ -24,7 +24,7 @@ DEFAULTS: dict = {
     "seed": 0,
     "budget": 40,
     "task": {
-        "name": "feeding",  # feeding | point-reach | custom | external (study driven from outside)
+        "name": "feeding",  # feeding | point-reach | gymnasium | custom | external (study driven from outside)
         "bowl": [0.55, 0.05, 0.02],
         "space": "cartesian",  # feeding: cartesian (r = 3 ee positions) | joint (r = 7 joint angles)
         "robot": "wam",  # feeding: wam | panda | path/to/scene.xml (an MJCF feeding scene with your arm)
@@ -33,7 +33,10 @@ DEFAULTS: dict = {
         "demos": "default",  # default (shipped file) | generate | a .npy/.npz/.csv file or a CSV directory
         "demo_seed": 0,
         "target": "",  # custom: "module:Class" of the task
-        "options": {},  # custom: keyword arguments of that class (free-form)
+        "options": {},  # custom: keyword arguments of that class; gymnasium: of GymnasiumTask (free-form)
+        "env": "",  # gymnasium: the env id, e.g. Reacher-v5 (gymnasium-robotics ids too)
+        "mode": "actions",  # gymnasium: actions (the ProMP is the action sequence) | targets (a tracked path)
+        "make": {},  # gymnasium: keyword arguments of gymnasium.make (free-form)
         "demo_rewards": "",  # external: .npy or one-column CSV of the demos' rewards
         "reward": "",  # external: "module:function" computing a demo's reward instead
         "on_failure": "penalise",  # a rollout that raises: penalise (record and go on) | stop
@@ -76,10 +79,11 @@ DEFAULTS: dict = {
     },
 }
 
-FREE_FORM = ("task.options", "sweep.variants")
+FREE_FORM = ("task.options", "task.make", "sweep.variants")
 
 CHOICES = {
-    "task.name": ("feeding", "point-reach", "custom", "external"),
+    "task.name": ("feeding", "point-reach", "gymnasium", "custom", "external"),
+    "task.mode": ("actions", "targets"),
     "task.space": ("cartesian", "joint"),
     "task.on_failure": ("penalise", "stop"),
     "method.name": METHODS,
@@ -206,6 +210,8 @@ def validate(config: dict) -> None:
             raise ConfigError("config key 'task.target' must name the custom task as 'module:Class'")
         if config["task"]["demos"] in ("default", "generate"):
             raise ConfigError("config key 'task.demos' must be a file or directory of demonstrations for a custom task")
+    if config["task"]["name"] == "gymnasium" and not config["task"]["env"]:
+        raise ConfigError("config key 'task.env' must name the Gymnasium env of task.name 'gymnasium', e.g. Reacher-v5")
     robot = config["task"]["robot"]
     if robot not in ("wam", "panda") and not (robot.endswith(".xml") and Path(robot).is_file()):
         raise ConfigError(f"config key 'task.robot' must be wam, panda or an existing MJCF .xml file, got {robot!r}")

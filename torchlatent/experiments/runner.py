@@ -27,8 +27,10 @@ from .config import ConfigError, load_config
 
 def make_task(config: dict):
     """The task of ``task.name``: feeding (on ``task.robot``) and point-reach use ``task.bowl`` as
-    their target; a custom task is ``task.target`` ("module:Class") built with ``task.options``;
-    an external task has no task object (None): the user's code executes the trials."""
+    their target; a gymnasium task is :class:`torchlatent.tasks.GymnasiumTask` of ``task.env`` in
+    ``task.mode``, with ``task.options`` its keyword arguments and ``task.make`` those of
+    ``gymnasium.make``; a custom task is ``task.target`` ("module:Class") built with
+    ``task.options``; an external task has no task object (None): the user's code executes the trials."""
     task_cfg = config["task"]
     if task_cfg["name"] == "feeding":
         return FeedingTask(bowl=task_cfg["bowl"], seed=task_cfg["demo_seed"], space=task_cfg["space"],
@@ -37,6 +39,8 @@ def make_task(config: dict):
         return PointReachTask(target=task_cfg["bowl"], seed=task_cfg["demo_seed"])
     if task_cfg["name"] == "external":
         return None
+    if task_cfg["name"] == "gymnasium":
+        return _gymnasium_task(task_cfg)
     cls = import_object(task_cfg["target"], "config key 'task.target'")
     try:
         return cls(**task_cfg["options"])
@@ -44,11 +48,23 @@ def make_task(config: dict):
         raise ConfigError(f"config key 'task.options' does not fit {task_cfg['target']}: {err}") from None
 
 
+def _gymnasium_task(task_cfg: dict):
+    from ..tasks import GymnasiumTask
+
+    clash = sorted(set(task_cfg["options"]) & (set(task_cfg["make"]) | {"env", "mode"}))
+    if clash:
+        raise ConfigError(f"config keys 'task.options' and 'task.make' (or task.env / task.mode) both set {clash}")
+    try:
+        return GymnasiumTask(task_cfg["env"], mode=task_cfg["mode"], **task_cfg["options"], **task_cfg["make"])
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"config keys 'task.env' / 'task.options' / 'task.make': {err}") from None
+
+
 def load_demos(config: dict, task) -> torch.Tensor:
     """The ``task.n_demos`` first demonstrations of ``task.demos``: (N, T, r)."""
     source, n = config["task"]["demos"], config["task"]["n_demos"]
     if source == "generate" or (source == "default" and not isinstance(task, FeedingTask)):
-        return task.demonstrations(n, seed=config["task"]["demo_seed"])
+        return task.demonstrations(n=n, seed=config["task"]["demo_seed"])
     if source == "default":
         demos = task.load_demonstrations()
     else:
