@@ -16,6 +16,21 @@ from torchlatent.tasks import GymnasiumTask
 from torchlatent.tasks.gymnasium import PDController, env_defaults
 
 MAZE = "PointMaze_OpenDense-v3"
+FETCH = "FetchReachDense-v4"
+
+
+def fetch_builds() -> bool:
+    """False where gymnasium-robotics' Fetch envs cannot be built: with mujoco >= 4, whose joint-type
+    enums its set_joint_qpos no longer recognises in a tuple (an AssertionError at make)."""
+    try:
+        GymnasiumTask(FETCH).close()
+    except AssertionError:
+        return False
+    return True
+
+
+needs_fetch = pytest.mark.skipif(not fetch_builds(), reason="gymnasium-robotics' Fetch envs do not build with "
+                                 "this mujoco (>= 4): its set_joint_qpos rejects the joint-type enums")
 
 
 @pytest.fixture(scope="module")
@@ -188,6 +203,25 @@ def test_goal_conditioned_env_dict_observations_context_and_success():
     assert torch.equal(targets.rollout_batch(list(path))[1].executed, targets.rollout(path[1]).executed)
 
 
+@needs_fetch
+@pytest.mark.parametrize("mode", ["actions", "targets"])
+def test_fetch_reach_both_modes(mode):
+    task = GymnasiumTask(FETCH, mode=mode, seed=5)
+    assert task.metric_names == ("return", "distance_m", "is_success") and task.horizon == 50
+    demos = task.demonstrations(n=6, seed=0)
+    assert demos.shape == (6, 50, 4 if mode == "actions" else 3)  # targets: the gripper's (x, y, z)
+    again = GymnasiumTask(FETCH, mode=mode, seed=5)
+    a, b = task.rollout(demos[0]), again.rollout(demos[0])
+    assert torch.equal(a.executed, b.executed) and a.reward == b.reward and a.info == b.info
+    assert torch.equal(task.context, torch.as_tensor(task.make().reset(seed=5)[0]["desired_goal"]))
+    distances = [task.rollout(d).info["distance_m"] for d in demos]
+    assert 0.01 < min(distances) < 0.1  # near the goal, not at it
+    batch = task.rollout_batch(list(demos[:2]))
+    assert torch.equal(batch[1].executed, task.rollout(demos[1]).executed)
+    if mode == "targets":
+        assert (a.executed - demos[0]).abs().max() < 0.03  # m: the P law on position deltas follows the path
+
+
 def test_terminated_episodes_end_early_and_keep_their_shape():
     task = GymnasiumTask(MAZE, seed=1, horizon=80, continuing_task=False)
     goal = task.context.numpy()
@@ -243,6 +277,17 @@ def test_mi_gplvm_improves_on_the_best_reacher_demo(mode):
 @pytest.mark.parametrize("mode", ["actions", "targets"])
 def test_mi_gplvm_improves_on_the_best_maze_demo(mode):
     task = GymnasiumTask(MAZE, mode=mode, seed=1, horizon=60)
+    demos = task.demonstrations(n=20, seed=0)
+    best_demo = max(task.reward(d) for d in demos)
+    history = optimize(task, demos, method="mi-gplvm", budget=30, n_seed=5, seed=0, progress=False, latent_dim=3)
+    assert history.best().reward > best_demo
+
+
+@pytest.mark.slow
+@needs_fetch
+@pytest.mark.parametrize("mode", ["actions", "targets"])
+def test_mi_gplvm_improves_on_the_best_fetch_demo(mode):
+    task = GymnasiumTask(FETCH, mode=mode, seed=5)
     demos = task.demonstrations(n=20, seed=0)
     best_demo = max(task.reward(d) for d in demos)
     history = optimize(task, demos, method="mi-gplvm", budget=30, n_seed=5, seed=0, progress=False, latent_dim=3)

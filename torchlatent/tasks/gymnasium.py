@@ -306,6 +306,31 @@ class PointMazeDemonstrator:
         return self._gain * (aim - state[:2]) - self.kd * state[2:4] + self._filtered
 
 
+class FetchReachDemonstrator:
+    """Scripted noisy reaches for FetchReach: a P law on the position-delta actions,
+    a = (clip(g (x_aim - x_grip) / 0.05 + n_t), 0) (0.05 m is the env's step per unit action), toward
+    an aim point 2-6 cm from the goal in a random direction (drawn per episode), with per-episode
+    gain U(0.3, 0.8) and low-pass filtered Gaussian noise (std ``noise``); the gripper stays put."""
+
+    def __init__(self, noise: float = 0.2):
+        self.noise = float(noise)
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        """Draw the episode's aim offset, gain and noise stream from ``seed``."""
+        self._rng = np.random.default_rng(seed)
+        direction = self._rng.normal(size=3)
+        self._offset = self._rng.uniform(0.02, 0.06) * direction / np.linalg.norm(direction)
+        self._gain = self._rng.uniform(0.3, 0.8)
+        self._filtered = np.zeros(3)
+
+    def __call__(self, observation) -> np.ndarray:
+        grip = np.asarray(observation["observation"], np.float64)[:3]
+        aim = np.asarray(observation["desired_goal"], np.float64) + self._offset
+        self._filtered = _low_pass(self._filtered, self._rng, self.noise)
+        return np.append(self._gain * (aim - grip) / 0.05 + self._filtered, 0.0)
+
+
 @dataclass(frozen=True)
 class EnvDefaults:
     """What the task knows of an env family: the ``targets`` position and controller, the
@@ -325,6 +350,10 @@ KNOWN_ENVS = {
                            distance=reacher_distance, context=reacher_target, context_scale=0.05,
                            goals={"2cm": ("distance_m", 0.02), "1cm": ("distance_m", 0.01)},
                            demonstrator=ReacherDemonstrator),
+    "FetchReach": EnvDefaults(position="observation[0:3]",
+                              controller=lambda: PDController(kp=20.0, action_index=[0, 1, 2]),
+                              context_scale=0.05, goals={"5cm": ("distance_m", 0.05), "1cm": ("distance_m", 0.01)},
+                              demonstrator=FetchReachDemonstrator),
     "PointMaze_Open": EnvDefaults(position="observation[0:2]", controller=lambda: PDController(kp=4.0, kd=20.0),
                                   context_scale=0.5, goals={"10cm": ("distance_m", 0.1)},
                                   demonstrator=PointMazeDemonstrator),
@@ -333,7 +362,7 @@ KNOWN_ENVS = {
 
 def env_defaults(env_id: str | None) -> EnvDefaults:
     """The :class:`EnvDefaults` of an env id's family (``"Reacher-v5"`` -> ``Reacher``), else empty ones."""
-    family = re.sub(r"(Dense)?(Diverse_GR|Diverse_G)?-v\d+$", "", env_id or "")
+    family = re.sub(r"(Dense)?-v\d+$", "", env_id or "")
     return KNOWN_ENVS.get(family, EnvDefaults())
 
 
@@ -579,7 +608,8 @@ class GymnasiumTask:
             policy: observation -> action (a scripted, trained or replayed policy); if it has
                 ``reset(seed)`` it is called before episode k with ``seed + k`` (the noise of a
                 noisy demonstrator). None: the shipped scripted noisy demonstrator of the env
-                (:class:`ReacherDemonstrator`, :class:`PointMazeDemonstrator`).
+                (:class:`ReacherDemonstrator`, :class:`FetchReachDemonstrator`,
+                :class:`PointMazeDemonstrator`).
             n: number of episodes; seed: the policy's seed (the env always resets with the
                 task's ``seed``, so every demonstration is of the task's episode).
 

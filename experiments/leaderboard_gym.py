@@ -1,0 +1,81 @@
+"""The results table of the Gymnasium leaderboard problem (experiments/configs/leaderboard_gym.yaml).
+
+    python experiments/leaderboard_gym.py runs/leaderboard_gym > experiments/results/leaderboard_gym.md
+
+Per method label (one folder of seed runs under the sweep's output.dir), over its finished runs:
+the median (and range) of the best episode return within all executions, the runs whose best
+beats the best demonstration's return and the median execution at which it first did (a run
+that never did counts as infinitely many), the median fingertip distance of the best-return
+episode, the runs with an episode ending within 2 cm / 1 cm of the target, failed rollouts and
+the median wall time of a run. Rows are sorted by the median best return.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+from pathlib import Path
+
+from torchlatent.records import read_history_csv
+
+
+def first_above(values: list[float], threshold: float) -> float:
+    """1-based execution at which a value first exceeds ``threshold`` (inf: never)."""
+    return next((i for i, v in enumerate(values, 1) if v > threshold), math.inf)
+
+
+def label_rows(root: Path) -> list[dict]:
+    """One row per method label under ``root`` (finished runs only)."""
+    rows = []
+    for folder in sorted(p for p in root.iterdir() if p.is_dir()):
+        runs = sorted(p for p in folder.glob("seed*") if (p / "summary.json").is_file())
+        if not runs:
+            continue
+        summaries = [json.loads((p / "summary.json").read_text()) for p in runs]
+        histories = [[r for r in read_history_csv(p / "history.csv") if r["phase"] != "demo"] for p in runs]
+        best_demo = summaries[0]["best_demo_reward"]
+        beats = [first_above([r["reward"] for r in h], best_demo) for h in histories]
+        best = [s["best_reward"] for s in summaries]
+        rows.append({
+            "label": folder.name, "runs": len(runs), "executions": summaries[0]["n_rollouts"], "best_demo": best_demo,
+            "best": statistics.median(best), "best_min": min(best), "best_max": max(best),
+            "beat": sum(math.isfinite(b) for b in beats), "to_beat": statistics.median(beats),
+            "distance": statistics.median(s["best_distance_m"] for s in summaries),
+            "within_2cm": sum(s.get("rollouts_to_2cm") is not None for s in summaries),
+            "within_1cm": sum(s.get("rollouts_to_1cm") is not None for s in summaries),
+            "failed": sum(s["n_failed_rollouts"] for s in summaries),
+            "wall": statistics.median(s["wall_time_s"] for s in summaries),
+        })
+    return sorted(rows, key=lambda r: -r["best"])
+
+
+def table(rows: list[dict]) -> str:
+    """The markdown table of :func:`label_rows`."""
+    if not rows:
+        raise SystemExit("no finished runs")
+    n = rows[0]["executions"]
+    lines = [f"Best demonstration: return {rows[0]['best_demo']:.3f}. {n} executions per run "
+             f"({rows[0]['executions'] - 10} search after 10 seed); medians over the finished seeds.", "",
+             "| method | runs | best return (median, range) | runs beating the best demo | executions to beat it "
+             "(median) | fingertip distance of the best episode (cm) | runs within 2 cm / 1 cm | failed rollouts "
+             "| wall time of a run (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        to_beat = "-" if math.isinf(r["to_beat"]) else f"{r['to_beat']:g}"
+        lines.append(f"| {r['label']} | {r['runs']} | {r['best']:.3f} ({r['best_min']:.3f} .. {r['best_max']:.3f}) "
+                     f"| {r['beat']}/{r['runs']} | {to_beat} | {100 * r['distance']:.2f} "
+                     f"| {r['within_2cm']}/{r['runs']} / {r['within_1cm']}/{r['runs']} | {r['failed']} "
+                     f"| {r['wall']:.1f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("root", type=Path, help="the sweep's output.dir")
+    print(table(label_rows(parser.parse_args().root)))
+
+
+if __name__ == "__main__":
+    main()
