@@ -11,7 +11,7 @@ import torch
 
 from torchlatent import optimize
 from torchlatent.experiments.config import ConfigError, load_config
-from torchlatent.experiments.runner import make_task, run_experiment
+from torchlatent.experiments.runner import load_demos, make_task, run_experiment
 from torchlatent.tasks import GymnasiumTask
 from torchlatent.tasks.gymnasium import PDController, env_defaults
 
@@ -249,6 +249,9 @@ def test_config_builds_the_task_and_runs_it(tmp_path):
     assert isinstance(task, GymnasiumTask) and task.seed == 3 and task.mode == "actions"
     summary = run_experiment(config, progress=False)
     assert summary["n_rollouts"] == 10 and summary["best_distance_m"] is not None
+    np.save(tmp_path / "log.npy", task.demonstrations(n=5, seed=9).numpy())  # e.g. a teleoperation log
+    logged = load_config(None, overrides + [f"task.demos={tmp_path / 'log.npy'}", "task.n_demos=5"])
+    assert torch.equal(load_demos(logged, make_task(logged)), task.demonstrations(n=5, seed=9))
     maze = make_task(load_config(None, ["task.name=gymnasium", f"task.env={MAZE}", "task.mode=targets",
                                         "task.make={continuing_task: false}", "task.options={horizon: 30}"]))
     assert maze.mode == "targets" and maze.horizon == 30 and maze.make_kwargs == {"continuing_task": False}
