@@ -1,8 +1,9 @@
 """What one GymnasiumTask rollout costs: one episode alone, and per episode in a vector batch.
 
-    python benchmarks/bench_gym_rollout.py [--repeats 20] [--q 4]
+    python benchmarks/bench_gym_rollout.py [--repeats 20] [--q 4] [--fetch]
 
-Envs: Reacher-v5 (50 steps, both modes) and PointMaze_OpenDense-v3 (horizon 100, both modes),
+Envs: Reacher-v5 (50 steps, both modes) and PointMaze_OpenDense-v3 (horizon 100, both modes);
+with ``--fetch`` also FetchReachDense-v4 (50 steps, both modes; needs a mujoco that builds it, <= 3.11),
 trajectories = the shipped demonstrator's. Prints the median wall and CPU (process) time in ms of
 ``rollout`` (one episode: reset with the task's seed, T steps, the Rollout built) and, per
 episode, of ``rollout_batch`` with q episodes in a SyncVectorEnv and in an AsyncVectorEnv (its
@@ -37,9 +38,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--q", type=int, default=4)
+    parser.add_argument("--fetch", action="store_true", help="also FetchReachDense-v4")
     args = parser.parse_args()
     results = []
-    for env, mode, options in SETTINGS:
+    fetch = [("FetchReachDense-v4", mode, {}) for mode in ("actions", "targets")] if args.fetch else []
+    for env, mode, options in SETTINGS + fetch:
         row = {"env": env, "mode": mode}
         for vectorization in ("sync", "async"):
             task = GymnasiumTask(env, mode=mode, vectorization=vectorization, **options)
