@@ -186,6 +186,15 @@ def test_targets_mode_tracks_joint_angle_paths():
     assert swapped.rollout(demos[0]).reward != a.reward
 
 
+def test_targets_through_plus_minus_pi_stay_continuous():
+    task = GymnasiumTask("Reacher-v5", mode="targets", seed=3)
+    path = torch.zeros(50, 2, dtype=torch.float64)
+    path[:, 0] = torch.linspace(0.0, 4.5, 50)  # the shoulder turns past pi
+    executed = task.rollout(path).executed
+    assert executed[:, 0].max() > np.pi and executed.diff(dim=0).abs().max() < 0.5
+    assert (executed - path).abs().max() < 0.3
+
+
 def test_goal_conditioned_env_dict_observations_context_and_success():
     task = GymnasiumTask(MAZE, seed=1, horizon=40)
     assert task.metric_names == ("return", "distance_m", "is_success")

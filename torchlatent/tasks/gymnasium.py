@@ -395,6 +395,10 @@ class GymnasiumTask:
             or ``AsyncVectorEnv`` (``"async"``, one process per episode of the batch).
         make_kwargs: keyword arguments of ``gymnasium.make`` (ids only).
 
+    The constructor makes the env and resets it once with ``seed`` (the context, the position's
+    size), stepping it once with the centre of the action space unless the reset's info already
+    names the success flag.
+
     Raises:
         ImportError: gymnasium is not installed (the ``[gym]`` extra).
         ValueError: naming the argument: an unknown mode, an action space that is not a Box, a
@@ -559,9 +563,18 @@ class GymnasiumTask:
         except Exception:
             self.close()  # an env that raised is made afresh for the next episode
             raise
-        executed = np.stack(executed + [executed[-1]] * (self.horizon - len(executed)))
+        executed = self._finish_rows(executed)
         return episode, executed, {"clipped_fraction": clipped / (self.horizon * self.action_dim),
                                    "clip_excess": excess}
+
+    def _finish_rows(self, rows: list[np.ndarray]) -> np.ndarray:
+        """(T, r) executed trajectory: the last row repeated after an early end; angles (a
+        controller with ``angular`` set) unwrapped along time, so that a path through +-pi stays
+        continuous for the ProMP."""
+        executed = np.stack(rows + [rows[-1]] * (self.horizon - len(rows)))
+        if self.mode == "targets" and getattr(self.controller, "angular", False):
+            executed = np.unwrap(executed, axis=0)
+        return executed
 
     def _outcome(self, episode: Episode, executed: np.ndarray, clipping: dict) -> Rollout:
         reward = episode.ret if self.reward_fn is None else float(self.reward_fn(episode))
@@ -708,9 +721,8 @@ class GymnasiumTask:
         for i in range(q):
             if running[i]:
                 episodes[i].truncated = True
-            rows = executed[i] + [executed[i][-1]] * (self.horizon - len(executed[i]))
             clipping = {"clipped_fraction": clipped[i] / (self.horizon * self.action_dim), "clip_excess": excess[i]}
-            outcomes.append(self._outcome(episodes[i], np.stack(rows), clipping))
+            outcomes.append(self._outcome(episodes[i], self._finish_rows(executed[i]), clipping))
         return outcomes
 
 
