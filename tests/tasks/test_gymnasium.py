@@ -1,5 +1,6 @@
 """GymnasiumTask on Reacher-v5 (gymnasium's MuJoCo envs) and PointMaze (goal-conditioned, gymnasium-robotics)."""
 
+import pickle
 import subprocess
 import sys
 import warnings
@@ -70,6 +71,8 @@ def test_same_seed_same_episode_bit_for_bit(reacher, reacher_demos):
     a, b = reacher.rollout(reacher_demos[0]), again.rollout(reacher_demos[0])
     assert torch.equal(a.executed, b.executed) and a.reward == b.reward and a.info == b.info
     assert torch.equal(again.demonstrations(n=12, seed=0), reacher_demos)
+    copied = pickle.loads(pickle.dumps(GymnasiumTask("Reacher-v5", mode="targets", seed=3)))  # envs made anew
+    assert copied.rollout(copied.demonstrations(n=1, seed=0)[0]).info["steps"] == 50
     other = GymnasiumTask("Reacher-v5", seed=4)
     assert not torch.equal(other.context, reacher.context)  # the seed draws the target
     assert other.rollout(reacher_demos[0]).reward != a.reward

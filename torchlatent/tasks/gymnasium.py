@@ -36,6 +36,7 @@ import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import torch
@@ -346,15 +347,15 @@ class EnvDefaults:
 
 
 KNOWN_ENVS = {
-    "Reacher": EnvDefaults(position=reacher_angles, controller=lambda: PDController(kp=0.5, kd=5.0, angular=True),
+    "Reacher": EnvDefaults(position=reacher_angles, controller=partial(PDController, kp=0.5, kd=5.0, angular=True),
                            distance=reacher_distance, context=reacher_target, context_scale=0.05,
                            goals={"2cm": ("distance_m", 0.02), "1cm": ("distance_m", 0.01)},
                            demonstrator=ReacherDemonstrator),
     "FetchReach": EnvDefaults(position="observation[0:3]",
-                              controller=lambda: PDController(kp=20.0, action_index=[0, 1, 2]),
+                              controller=partial(PDController, kp=20.0, action_index=[0, 1, 2]),
                               context_scale=0.05, goals={"5cm": ("distance_m", 0.05), "1cm": ("distance_m", 0.01)},
                               demonstrator=FetchReachDemonstrator),
-    "PointMaze_Open": EnvDefaults(position="observation[0:2]", controller=lambda: PDController(kp=4.0, kd=20.0),
+    "PointMaze_Open": EnvDefaults(position="observation[0:2]", controller=partial(PDController, kp=4.0, kd=20.0),
                                   context_scale=0.5, goals={"10cm": ("distance_m", 0.1)},
                                   demonstrator=PointMazeDemonstrator),
 }
