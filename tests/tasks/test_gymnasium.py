@@ -61,9 +61,13 @@ def test_package_imports_without_gymnasium_and_names_the_extra():
     code = ("import sys; sys.modules['gymnasium'] = None\n"
             "import torchlatent, torchlatent.tasks\n"
             "from torchlatent.tasks import GymnasiumTask\n"
-            "try:\n    GymnasiumTask('Reacher-v5')\nexcept ImportError as err:\n    print(err)\n")
+            "from torchlatent.experiments.config import ConfigError, load_config\n"
+            "from torchlatent.experiments.runner import make_task\n"
+            "try:\n    GymnasiumTask('Reacher-v5')\nexcept ImportError as err:\n    print(err)\n"
+            "try:\n    make_task(load_config(None, ['task.name=gymnasium', 'task.env=Reacher-v5']))\n"
+            "except ConfigError as err:\n    print(err)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert 'pip install "torchlatent[gym]"' in out
+    assert out.count('pip install "torchlatent[gym]"') == 2
 
 
 def test_same_seed_same_episode_bit_for_bit(reacher, reacher_demos):

@@ -56,6 +56,8 @@ def _gymnasium_task(task_cfg: dict):
         raise ConfigError(f"config keys 'task.options' and 'task.make' (or task.env / task.mode) both set {clash}")
     try:
         return GymnasiumTask(task_cfg["env"], mode=task_cfg["mode"], **task_cfg["options"], **task_cfg["make"])
+    except ImportError as err:
+        raise ConfigError(f"task.name 'gymnasium': {err}") from None
     except (TypeError, ValueError) as err:
         raise ConfigError(f"config keys 'task.env' / 'task.options' / 'task.make': {err}") from None
 
