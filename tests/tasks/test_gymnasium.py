@@ -21,7 +21,7 @@ FETCH = "FetchReachDense-v4"
 
 
 def fetch_builds() -> bool:
-    """False where gymnasium-robotics' Fetch envs cannot be built: with mujoco >= 4, whose joint-type
+    """False where gymnasium-robotics' Fetch envs cannot be built: with mujoco >= 3.12, whose joint-type
     enums its set_joint_qpos no longer recognises in a tuple (an AssertionError at make)."""
     try:
         GymnasiumTask(FETCH).close()
@@ -31,7 +31,7 @@ def fetch_builds() -> bool:
 
 
 needs_fetch = pytest.mark.skipif(not fetch_builds(), reason="gymnasium-robotics' Fetch envs do not build with "
-                                 "this mujoco (>= 4): its set_joint_qpos rejects the joint-type enums")
+                                 "this mujoco (>= 3.12): its set_joint_qpos rejects the joint-type enums")
 
 
 @pytest.fixture(scope="module")
