@@ -99,6 +99,9 @@ def _dispatch(args) -> int:
             return 0
         names = [f"q{j}" for j in range(trajectory.shape[1])]
         if args.out:
+            from torchlatent.study.run_directory import RunDirectory
+
+            RunDirectory(args.run_dir).check_not_run_file(args.out, "--out")
             write_trajectory(Path(args.out), trajectory, names)
         write_trajectory(sys.stdout, trajectory, names)
     elif args.command == "render":
@@ -148,12 +151,15 @@ def _study_command(args) -> int:
     study = Study.load(args.run_dir)
     names = [f"q{j}" for j in range(study.data.trajectories[0].shape[1])]
     if args.command == "ask":
+        if args.out:
+            study.storage.run.check_not_run_file(args.out, "--out")
         trials = study.ask(args.n)
         for trial in trials:
             line = f"{trial.number} {trial.phase}"
             if args.out:
                 out = Path(args.out)
                 path = out if args.n == 1 else out.with_name(f"{out.stem}_{trial.number}{out.suffix or '.csv'}")
+                study.storage.run.check_not_run_file(path, "--out")
                 write_trajectory(path, trial.trajectory, names)
                 line += f" {path}"
             print(line)

@@ -17,7 +17,8 @@ from torchlatent.runtime import seeded, torch_threads
 from torchlatent.study.history import History, RolloutRecord
 from torchlatent.study.parallel import RolloutPool
 from torchlatent.study.records import is_finite_number
-from torchlatent.study.study import Study, Trial, as_run_directory
+from torchlatent.study.storage import open_storage
+from torchlatent.study.study import Study, Trial, check_reward
 from torchlatent.tasks.base import (
     StopRun,
     Task,
@@ -88,40 +89,38 @@ def optimize(task: Task, demos, method: str = "mi-gplvm", budget: int = 40, n_se
         raise ValueError(f"workers={workers}: the task executes its batches itself (task.rollout_batch); "
                          "leave workers at 1")
     total = n_seed + budget
-    run = as_run_directory(directory)
-    lock = run.lock() if run is not None and run.is_run else _nothing()
-    with torch_threads(), seeded(seed), lock, _rollout_pool(task, workers) as pool:
-        study = _open_study(task, demos, method, n_seed, seed, run, n_basis, total, demo_rewards, label,
+    storage = open_storage(directory)
+    with torch_threads(), seeded(seed), storage.hold(), _rollout_pool(task, workers) as pool:
+        study = _open_study(task, demos, method, n_seed, seed, storage, n_basis, total, demo_rewards, label,
                             overwrite, options, warm_start, via_point_hint)
         history = history_of(study)
         bar = tqdm(total=total, initial=study.n_finished, disable=not progress, desc="rollouts")
         try:
-            with study.run.lock() if study.run is not None else _nothing():
-                while study.n_finished < total:
-                    trials = study.ask(_next_batch(study, batch_size, total))
-                    for finished in _execute_batch(task, pool, study, trials, on_failure):
-                        record = _record(finished)
-                        history.records.append(record)
-                        bar.set_postfix(best=_label(history.best(), task), refresh=False)
-                        bar.update()
-                        if callback is not None:
-                            callback(record, history)
+            while study.n_finished < total:
+                trials = study.ask(_next_batch(study, batch_size, total))
+                for finished in _execute_batch(task, pool, study, trials, on_failure):
+                    record = _record(finished)
+                    history.records.append(record)
+                    bar.set_postfix(best=_label(history.best(), task), refresh=False)
+                    bar.update()
+                    if callback is not None:
+                        callback(record, history)
         finally:
             bar.close()
     return history
 
 
-def _open_study(task, demos, method, n_seed, seed, run, n_basis, total, demo_rewards, label, overwrite,
+def _open_study(task, demos, method, n_seed, seed, storage, n_basis, total, demo_rewards, label, overwrite,
                 options, warm_start, via_point_hint) -> Study:
-    if run is not None and run.has_study and not overwrite:
-        return Study.load(run)
+    if storage.holds_study and not overwrite:
+        return Study.load(storage)
     trajectories = as_demo_list(demos, "demos")
     if demo_rewards is None:
         demo_rewards = DemoSet.from_task(task, trajectories, n_basis).rewards
     demo_metrics = [metrics_of(task, d, float(r)) for d, r in zip(trajectories, demo_rewards)]
     context = context_of(task)
     scale = None if context is None else context_scale_of(task, context)
-    return Study.create(run, trajectories, demo_rewards, method=method, n_seed=n_seed, seed=seed,
+    return Study.create(storage, trajectories, demo_rewards, method=method, n_seed=n_seed, seed=seed,
                         n_basis=n_basis, budget=total, metric_names=metric_names(task), goals=goals_of(task),
                         demo_metrics=demo_metrics, label=label, overwrite=overwrite, context=context,
                         context_scale=scale, warm_start=warm_start,
@@ -186,6 +185,10 @@ def _finish(task, study: Study, trial: Trial, outcome, on_failure: str) -> Trial
         reward = _reward_value(outcome.reward)
         if not math.isfinite(reward):
             raise FloatingPointError(f"the task returned a non-finite reward {reward!r}")
+        reported = dict(outcome.info or {})
+        info = {**reported, **metrics_of(task, outcome.executed, reward, reported)}
+        info = study.check_info({k: v for k, v in info.items() if v is not None})
+        check_reward(reward)
     except StopRun:
         raise
     except Exception as err:
@@ -195,9 +198,6 @@ def _finish(task, study: Study, trial: Trial, outcome, on_failure: str) -> Trial
         warnings.warn(f"rollout {trial.number} failed ({message}); recorded with the worst reward so far",
                       RuntimeWarning, stacklevel=2)
         return study.fail(trial.number, message)
-    reported = dict(outcome.info or {})
-    info = {**reported, **metrics_of(task, outcome.executed, reward, reported)}
-    info = {k: v for k, v in info.items() if v is not None}
     return study.tell(trial.number, reward, outcome.executed, info)
 
 
@@ -238,14 +238,6 @@ def _label(record: RolloutRecord, task) -> str:
     if names and is_finite_number(record.info.get(names[0])):
         return metric_label(task, names[0], record.info[names[0]])
     return f"{record.reward:.4g}"
-
-
-class _nothing:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
 
 
 def run_latent_bo(task: Task, demos, n_iterations: int, latent_dim: int = 4, weighting: str = "sqrt",

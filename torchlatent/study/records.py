@@ -12,8 +12,9 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
 from pathlib import Path
+
+from torchlatent.study.run_directory import RunDirectory
 
 FIXED_COLUMNS = ("method", "seed", "rollout", "phase", "reward")
 TAIL_COLUMNS = ("wall_time_s", "error")
@@ -43,9 +44,9 @@ class HistoryCSV:
         rows = [self.row("", "demo", r, m, None, "") for r, m in zip(demo_rewards, demo_metrics)]
         self._write("w", [self.columns, *rows])
 
-    def append(self, number: int, phase: str, reward: float, metrics: dict, wall_time: float, error: str) -> None:
-        """Append one trial's row and force it to disk."""
-        self._write("a", [self.row(number, phase, reward, metrics, wall_time, error)])
+    def append_row(self, row: list) -> None:
+        """Append a row made by :meth:`row` and force it to disk."""
+        self._write("a", [row])
 
     def row(self, number, phase: str, reward: float, metrics: dict, wall_time, error: str) -> list:
         values = [_number(metrics.get(name)) for name in self.metric_names]
@@ -55,10 +56,10 @@ class HistoryCSV:
     def _write(self, mode: str, rows: list) -> None:
         buffer = io.StringIO()
         csv.writer(buffer).writerows(rows)
-        with self.path.open(mode, newline="") as f:
-            f.write(buffer.getvalue())
-            f.flush()
-            os.fsync(f.fileno())
+        if mode == "w":
+            RunDirectory.write_atomic(self.path, buffer.getvalue().encode())
+        else:  # rolled back if it fails; a torn file is rebuilt from rollouts.jsonl on the next open
+            RunDirectory.append_bytes(self.path, buffer.getvalue().encode())
 
 
 def _number(value) -> str:

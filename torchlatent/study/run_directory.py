@@ -8,13 +8,18 @@ Rules every command follows:
   the kernel's, so it is released on any exit, a crash or SIGKILL included. A second writer gets
   :class:`RunDirectoryBusy` ("run directory ... in use by pid N").
 * ``overwrite`` deletes only the files and folders a run writes (:attr:`RunDirectory.FILES`).
-* Append-only JSON-lines files are fsync'd line by line; only a torn *last* line (a crash
-  mid-write) is dropped; an undecodable line elsewhere is an error naming the file and line.
+* Append-only JSON-lines files are fsync'd line by line; an append that fails is rolled back
+  (the file cut to its length before it) before the error is raised. Only a torn tail (bytes
+  after the last newline: a crash mid-write) is ever dropped; an undecodable line that ends in a
+  newline, the last one included, is an error naming the file and line.
+* Run files are opened with ``O_NOFOLLOW``: a symbolic link planted in place of one (``.lock``,
+  ``rollouts.jsonl``, a ``.tmp`` file...) is refused instead of followed.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import os
@@ -112,23 +117,26 @@ class RunDirectory:
                 self._write_marker()  # a new run: a new id
 
     def _write_marker(self) -> None:
-        (self.path / self.MARKER).write_text(f"torchlatent run directory\nid: {uuid.uuid4().hex[:12]}\n")
+        self.write_atomic(self.path / self.MARKER, f"torchlatent run directory\nid: {uuid.uuid4().hex[:12]}\n".encode())
 
     @property
     def run_id(self) -> str:
         """The id of the run in the directory, new for every created or overwritten run."""
-        for line in (self.path / self.MARKER).read_text().splitlines():
+        for line in (read_bytes(self.path / self.MARKER) or b"").decode(errors="replace").splitlines():
             if line.startswith("id: "):
                 return line[4:].strip()
         raise RunDirectoryError(f"{self.path / self.MARKER} holds no run id")
 
     def delete_run_files(self) -> None:
-        """Delete the files a run writes, and nothing else."""
+        """Delete the files a run writes, and nothing else (a symbolic link in place of one of its
+        folders is removed, never followed)."""
         for name in self.FILES:
             (self.path / name).unlink(missing_ok=True)
         for folder, names in self.FOLDERS.items():
             folder = self.path / folder
-            if names is None:
+            if folder.is_symlink():
+                folder.unlink()
+            elif names is None:
                 shutil.rmtree(folder, ignore_errors=True)
             elif folder.is_dir():
                 for name in names:
@@ -162,7 +170,7 @@ class RunDirectory:
     def _acquire(self, wait: float) -> None:
         if not self.is_run:
             raise RunDirectoryError(f"{self.path} is not a torchlatent run directory")
-        handle = open(self.path / self.LOCK, "a+")
+        handle = os.fdopen(_open(self.path / self.LOCK, os.O_RDWR | os.O_CREAT), "r+")
         deadline = time.monotonic() + wait
         while True:
             try:
@@ -187,26 +195,77 @@ class RunDirectory:
         return self._lock_depth > 0
 
     # ------------------------------------------------------------------ safe writes and reads
+    def is_run_file(self, path) -> bool:
+        """True when ``path`` names one of the files a run writes here (or its lock, marker, a
+        temporary file of one, or a file of its folders): commands must not write there."""
+        here = {Path(os.path.abspath(self.path)), Path(os.path.realpath(self.path))}
+        for candidate in {Path(os.path.abspath(path)), Path(os.path.realpath(path))}:
+            name = candidate.name[:-4] if candidate.name.endswith(".tmp") else candidate.name
+            if candidate.parent in here and name in (*self.FILES, self.MARKER, self.LOCK, *self.FOLDERS):
+                return True
+            if candidate.parent.parent in here and candidate.parent.name in self.FOLDERS:
+                return True
+        return False
+
+    def check_not_run_file(self, path, name: str) -> None:
+        """Raise RunDirectoryError when ``path`` (the argument ``name``) is a file of this run."""
+        if self.is_run_file(path):
+            raise RunDirectoryError(f"{name} {path} is a file of the run in {self.path}; choose another path")
+
     @staticmethod
-    def append_jsonl(path: Path, entry: dict) -> None:
-        """Append one JSON line and force it to disk."""
-        line = json.dumps(entry, allow_nan=False) + "\n"
-        with open(path, "a") as f:
-            f.write(line)
-            f.flush()
-            os.fsync(f.fileno())
+    def append_jsonl(path: Path, entry: dict | str) -> None:
+        """Append one JSON line (an entry, or its line already serialised) and force it to disk.
+
+        An append that fails (a full disk, a failed fsync) is rolled back: the file is cut to
+        its previous length before the error is raised.
+
+        Raises:
+            RunDirectoryError: the file ends in a torn line (repair it first) or is a symlink.
+        """
+        line = (entry if isinstance(entry, str) else json.dumps(entry, allow_nan=False)) + "\n"
+        RunDirectory.append_bytes(path, line.encode())
+
+    @staticmethod
+    def append_bytes(path: Path, data: bytes) -> None:
+        """Append whole lines to ``path`` and fsync; rolled back (cut to the old length) if that fails."""
+        fd = _open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT)
+        try:
+            size = os.fstat(fd).st_size
+            if size and os.pread(fd, 1, size - 1) != b"\n":
+                raise RunDirectoryError(f"{path} ends in a torn line; reopen the study to repair it")
+            try:
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(fd, view):]
+                os.fsync(fd)
+            except BaseException:
+                os.ftruncate(fd, size)
+                with contextlib.suppress(OSError):
+                    os.fsync(fd)
+                raise
+        finally:
+            os.close(fd)
 
     @staticmethod
     def read_jsonl(path: Path, required: tuple[str, ...] = (), repair: bool = False) -> list[dict]:
-        """Entries of a JSON-lines file; a torn last line is dropped (and cut off with ``repair``).
+        """Entries of a JSON-lines file; a torn tail (bytes after the last newline) is skipped,
+        and cut off with ``repair`` (see :meth:`cut_torn_tail` for a check before the cut).
 
         Raises:
-            RunDirectoryError: an undecodable line before the last one, or an entry without one
-                of the ``required`` keys, naming the file and line.
+            RunDirectoryError: an undecodable line that ends in a newline, or an entry without one
+                of the ``required`` keys, naming the file and line; a symlinked file.
         """
-        if not path.exists():
-            return []
-        data = path.read_bytes()
+        entries, tail = RunDirectory.read_jsonl_tail(path, required)
+        if tail and repair:
+            RunDirectory.cut_torn_tail(path, tail)
+        return entries
+
+    @staticmethod
+    def read_jsonl_tail(path: Path, required: tuple[str, ...] = ()) -> tuple[list[dict], int]:
+        """The entries of a JSON-lines file and the length in bytes of its torn tail (0: none)."""
+        data = read_bytes(path)
+        if data is None:
+            return [], 0
         lines = data.split(b"\n")
         complete, tail = lines[:-1], lines[-1]  # a file that ends in "\n" has an empty tail
         entries = []
@@ -214,34 +273,42 @@ class RunDirectory:
             try:
                 entry = json.loads(line)
             except (json.JSONDecodeError, UnicodeDecodeError):
-                if number == len(complete) and not tail:
-                    entry = None  # a torn last line that still got its newline: dropped below
-                else:
-                    raise RunDirectoryError(f"{path} line {number} is not valid JSON; the file is left as it is "
-                                            "(remove or fix that line)") from None
-            if entry is None:
-                tail = line
-                break
+                raise RunDirectoryError(f"{path} line {number} is not valid JSON; the file is left as it is "
+                                        "(remove or fix that line)") from None
             if not isinstance(entry, dict) or any(key not in entry for key in required):
                 missing = [k for k in required if not isinstance(entry, dict) or k not in entry]
                 raise RunDirectoryError(f"{path} line {number} lacks the keys {missing}")
             entries.append(entry)
-        if tail and repair:
-            keep = sum(len(line) + 1 for line in complete[: len(entries)])
-            with open(path, "r+b") as f:
-                f.truncate(keep)
-                f.flush()
-                os.fsync(f.fileno())
-        return entries
+        return entries, len(tail)
+
+    @staticmethod
+    def cut_torn_tail(path: Path, tail: int) -> None:
+        """Cut the last ``tail`` bytes of ``path`` if they still follow its last newline."""
+        fd = _open(path, os.O_RDWR)
+        try:
+            size = os.fstat(fd).st_size
+            if tail <= 0 or tail > size:
+                return
+            keep = size - tail
+            if (keep and os.pread(fd, 1, keep - 1) != b"\n") or b"\n" in os.pread(fd, tail, keep):
+                raise RunDirectoryError(f"{path} changed while it was being repaired")
+            os.ftruncate(fd, keep)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
     @staticmethod
     def write_atomic(path: Path, data: bytes) -> None:
         """Replace ``path`` by ``data`` all at once (write a temporary file, fsync, rename)."""
         tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+        fd = _open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
         directory = os.open(path.parent, os.O_RDONLY)
         try:
@@ -252,9 +319,30 @@ class RunDirectory:
     @staticmethod
     def read_json(path: Path) -> dict:
         """A JSON file, or RunDirectoryError naming it when it is missing or truncated."""
+        data = read_bytes(path)
+        if data is None:
+            raise RunDirectoryError(f"{path} is missing")
         try:
-            return json.loads(path.read_text())
-        except FileNotFoundError:
-            raise RunDirectoryError(f"{path} is missing") from None
+            return json.loads(data)
         except (json.JSONDecodeError, UnicodeDecodeError) as err:
             raise RunDirectoryError(f"{path} is not valid JSON ({err}); the run directory is damaged") from None
+
+
+def _open(path: Path, flags: int) -> int:
+    """``os.open`` that refuses a symbolic link (``O_NOFOLLOW``), naming the file."""
+    try:
+        return os.open(path, flags | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            raise RunDirectoryError(f"{path} is a symbolic link; run files are never followed") from None
+        raise
+
+
+def read_bytes(path: Path, limit: int | None = None) -> bytes | None:
+    """The bytes of a run file (None when it is missing; at most ``limit``); a symlink is refused."""
+    try:
+        fd = _open(path, os.O_RDONLY)
+    except FileNotFoundError:
+        return None
+    with os.fdopen(fd, "rb") as f:
+        return f.read(-1 if limit is None else limit)

@@ -20,12 +20,12 @@ returns them again (a crashed client re-asks and gets the same motion).
 
 from __future__ import annotations
 
-import csv
-import io
+import contextlib
 import json
+import math
 import time
+import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -34,12 +34,12 @@ from torchlatent._checks import DTYPE, as_tensor, check_positive_int
 from torchlatent.methods import Method, Proposal, make_method, warm_start_method
 from torchlatent.primitives.demos import DemoSet
 from torchlatent.study.earlier_runs import read_earlier_runs, resolve_runs
-from torchlatent.study.records import HistoryCSV, is_finite_number
-from torchlatent.study.run_directory import RunDirectory, RunDirectoryError
+from torchlatent.study.records import is_finite_number
+from torchlatent.study.run_directory import RunDirectoryError
+from torchlatent.study.storage import open_storage
 from torchlatent.tasks.base import jsonable_info
 
 FORMAT = "torchlatent-study-1"
-LOCK_WAIT_S = 30.0
 
 
 @dataclass
@@ -72,18 +72,24 @@ class Trial:
 class Study:
     """The ask/tell loop of one method on one set of demonstrations; see the module docstring.
 
-    Build with :meth:`create` or :meth:`load`. ``directory=None`` keeps everything in memory.
+    Build with :meth:`create` or :meth:`load`. The trials live in a storage
+    (:mod:`torchlatent.study.storage`): a run directory, or memory for ``directory=None``.
+
+    The commit rule: a tell validates everything that can be refused (the reward, the executed
+    trajectory, info and its metrics, their serialisation) before it appends the trial's line
+    to rollouts.jsonl, the one commit point; an append that fails is rolled back and the tell
+    raises. What follows (the history.csv row, method_state.pt) is derived: if writing it fails
+    the tell still returns (with a warning) and it is rebuilt from rollouts.jsonl on the next
+    session or open.
     """
 
-    def __init__(self, run: RunDirectory | None, spec: dict, data: DemoSet, method: Method):
-        self.run, self.spec, self.data, self.method = run, spec, data, method
+    def __init__(self, storage, spec: dict, data: DemoSet, method: Method | None = None):
+        self.storage, self.spec, self.data, self.method = storage, spec, data, method
         self.trials: list[Trial] = []  # finished trials in the order they finished
         self.context = None if spec.get("context") is None else torch.tensor(spec["context"], dtype=DTYPE)
-        self.csv = None if run is None else HistoryCSV(run.history_csv, spec["labels"]["method"],
-                                                        spec["labels"]["seed"], tuple(spec["metric_names"]),
-                                                        self.context)
-        self._seen = None  # (inode, mtime, size) of method_state.pt as last read or written
         self._worst = float(data.rewards.min())
+        self._stale = False  # a write after a commit or an ask failed: catch up at the next session
+        storage.attach(spec, len(data))
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -94,8 +100,8 @@ class Study:
         """Fit the method to the demonstrations and write a new study.
 
         Args:
-            directory: the run directory (created; a directory of other files is refused), or
-                None for a study in memory.
+            directory: the run directory (created; a directory of other files is refused), a
+                storage (:mod:`torchlatent.study.storage`), or None for a study in memory.
             demos: (N, T, r) demonstrations; demo_rewards: (N,) their rewards.
             method: a registered method name (:func:`torchlatent.methods.base.registry`).
             budget: total trials (seed trials included) after which ``ask`` refuses; None: no end.
@@ -120,7 +126,8 @@ class Study:
         if budget is not None:
             budget = check_positive_int(budget, "budget")
         context = None if context is None else as_tensor(context, "context", ndim=1)
-        runs = resolve_runs(warm_start, own=getattr(directory, "path", directory))
+        storage = open_storage(directory)
+        runs = resolve_runs(warm_start, own=storage.path)
         if runs and context is None:
             raise ValueError("warm_start needs the study's context (context=...; a task with a context)")
         first = None if via_points is None else data.promp.condition(*via_points).mu_w[None]
@@ -133,43 +140,24 @@ class Study:
                 "labels": {"method": label or method, "seed": seed}, "created": time.time(),
                 "context": None if context is None else context.tolist(), "warm_start": runs,
                 "via_points": None if via_points is None else [as_tensor(v, "via_points").tolist() for v in via_points]}
-        run = as_run_directory(directory)
-        if run is not None and (overwrite or not run.is_run):
-            run.create(overwrite=overwrite)
-        study = cls(run, spec, data, instance)
-        if run is None:
-            return study
-        with run.lock():
-            if run.has_study:
-                raise RunDirectoryError(f"{run.path} already holds a study")
-            arrays = {f"demo_{i}": d.numpy() for i, d in enumerate(data.trajectories)}
-            buffer = _npz_bytes(rewards=data.rewards.numpy(), **arrays)
-            run.write_atomic(run.demos, buffer)
-            run.rollouts.write_text("")
-            metrics = demo_metrics or [{} for _ in range(len(data))]
-            study.csv.start(data.rewards.tolist(), metrics)
-            study._save_state()
-            run.write_atomic(run.study, json.dumps(spec, indent=1).encode())  # last: the study now exists
+        storage.prepare(overwrite)
+        study = cls(storage, spec, data, instance)
+        arrays = {"rewards": data.rewards.numpy(), **{f"demo_{i}": d.numpy() for i, d in enumerate(data.trajectories)}}
+        storage.create(spec, arrays, data.rewards.tolist(), demo_metrics or [{} for _ in range(len(data))],
+                       study._state())
         return study
 
     @classmethod
     def load(cls, directory, read_only: bool = False) -> "Study":
         """Reopen the study in ``directory`` (in any process). ``read_only`` takes no lock and
         writes nothing (a torn last line of rollouts.jsonl is then only skipped)."""
-        run = as_run_directory(directory)
-        if not run.has_study:
-            raise RunDirectoryError(f"{run.path} holds no study (study.json is missing)")
-        spec = run.read_json(run.study)
-        if spec.get("format") != FORMAT:
-            raise RunDirectoryError(f"{run.study} is not a torchlatent study of format {FORMAT}")
-        data = DemoSet(*_read_demos(run.demos), spec["n_basis"])
-        method = make_method(spec["method"], data.weights, data.rewards, seed=spec["seed"], n_seed=spec["n_seed"],
-                             **spec["options"])
-        study = cls(run, spec, data, method)
+        storage = open_storage(directory)
+        spec, (demos, rewards) = storage.read_study(FORMAT, SPEC_KEYS)
+        study = cls(storage, spec, DemoSet(demos, rewards, spec["n_basis"]))
         if read_only:
             study._catch_up()
         else:
-            with run.lock(LOCK_WAIT_S):
+            with storage.session():
                 study._catch_up(repair=True)
         return study
 
@@ -181,40 +169,55 @@ class Study:
             ValueError: the study has used its whole ``budget``.
         """
         count = 1 if n is None else check_positive_int(n, "n")
-        with self._locked():
+        with self._session():
             trials = [self._trial(p) for p in sorted(self.method.pending.values(), key=lambda p: p.id)][:count]
             budget = self.spec["budget"]
             new = count - len(trials)
             if budget is not None:
                 new = min(new, budget - self.method.n_proposed)
             if new > 0:
+                self._stale = True
                 trials += [self._trial(p) for p in self.method.ask(new)]
-                self._save_state()
+                self.storage.save_state(self._state())
+                self._stale = False
             if not trials:
                 raise ValueError(f"the study has used its whole budget of {budget} trials")
         return trials[0] if n is None else trials
 
     def tell(self, number: int, reward: float, executed=None, info: dict | None = None) -> Trial:
         """Record the reward (and optionally the executed (T', r) trajectory and extras) of a
-        pending trial; on disk before it returns.
+        pending trial; on disk before it returns (see the commit rule in the class docstring).
 
         Raises:
-            ValueError: an unknown or already finished trial, a reward that is not a finite number,
-                an executed trajectory of the wrong shape, info that is not JSON-like.
+            ValueError: an unknown or already finished trial, a reward that is not a finite real
+                number (Python, numpy or 0-d torch) of magnitude at most 1e150, an executed
+                trajectory of the wrong shape, info that is not JSON-like or holds a non-finite
+                number, a metric (``metric_names``) that is not a finite number; nothing is
+                recorded then.
         """
-        if not is_finite_number(reward):
-            raise ValueError(f"reward must be a finite number, got {reward!r}")
-        return self._finish(number, float(reward), executed, info, failed=False)
+        return self._finish(number, check_reward(reward), executed, info, failed=False)
 
     def fail(self, number: int, error: str) -> Trial:
         """Record a pending trial as failed: the method is told the worst reward seen so far
         (demonstrations included), so that it moves away from that motion."""
         return self._finish(number, None, None, {"failed": True, "error": str(error)}, failed=True)
 
+    def check_info(self, info: dict | None) -> dict:
+        """``info`` as it would be recorded, or ValueError naming the key that cannot be: not
+        JSON-like, a non-finite number anywhere, a metric that is not a finite number."""
+        info = jsonable_info(dict(info or {}))
+        _check_finite(info, "info")
+        for name in self.spec["metric_names"]:
+            value = info.get(name)
+            if value is not None and not is_finite_number(value):
+                raise ValueError(f"info[{name!r}] is the metric {name}: it must be a finite number or absent, "
+                                 f"got {value!r}")
+        return info
+
     def _finish(self, number: int, reward, executed, info, failed: bool) -> Trial:
         number = check_positive_int(number, "trial", minimum=0)
-        info = jsonable_info(dict(info or {}))
-        with self._locked():
+        info = self.check_info(info)
+        with self._session():
             proposal = self.method.pending.get(number)
             if proposal is None:
                 done = any(t.number == number for t in self.trials)
@@ -226,15 +229,23 @@ class Study:
             if executed.shape[1] != trial.trajectory.shape[1] or executed.shape[0] < 2:
                 raise ValueError(f"executed must have shape (T >= 2, {trial.trajectory.shape[1]}), "
                                  f"got {tuple(executed.shape)}")
+            if not torch.isfinite(executed).all():
+                raise ValueError("executed holds non-finite values")
             trial.reward = self._worst if failed else reward
             trial.state, trial.executed, trial.info = ("failed" if failed else "complete"), executed, info
             trial.wall_time = time.time() - self.spec["created"]
-            if self.run is not None:
-                self.run.append_jsonl(self.run.rollouts, _entry(trial))  # the commit point
-                self.csv.append(trial.number, trial.phase, trial.reward, _metrics(info, self.spec),
-                                trial.wall_time, info.get("error", ""))
+            line = json.dumps(_entry(trial), allow_nan=False)
+            self.storage.commit(line)  # the commit point: rolled back if it fails
+            self._stale = True
             self._apply(trial, proposal)
-            self._save_state()
+            try:
+                self.storage.record(trial, self._state())
+            except (OSError, ValueError) as err:
+                warnings.warn(f"trial {number} is recorded, but writing what follows from it failed "
+                              f"({type(err).__name__}: {err}); history.csv and method_state.pt are rebuilt "
+                              "from rollouts.jsonl next time", RuntimeWarning, stacklevel=3)
+                return trial
+            self._stale = False
         return trial
 
     def _apply(self, trial: Trial, proposal: Proposal) -> None:
@@ -276,73 +287,91 @@ class Study:
         return Trial(proposal.id, proposal.phase, proposal.weights, proposal.point, trajectory, context=self.context)
 
     # ------------------------------------------------------------------ persistence
-    def _locked(self):
-        if self.run is None:
-            return _Nothing()
-        return _Refreshing(self)
+    @contextlib.contextmanager
+    def _session(self):
+        """The storage's exclusive access for one ask or tell, caught up with the files first."""
+        with self.storage.session() as changed:
+            if changed or self._stale:
+                self._catch_up(repair=True)
+            yield
 
-    def _save_state(self) -> None:
-        if self.run is None:
-            return
-        state = {"n_finished": len(self.trials), "method": self.method.state_dict()}
-        self.run.write_atomic(self.run.method_state, _torch_bytes(state))
-        self._seen = _stamp(self.run.method_state)
+    def _state(self) -> dict:
+        return {"n_finished": len(self.trials), "method": self.method.state_dict()}
+
+    def _new_method(self) -> Method:
+        spec = self.spec
+        return make_method(spec["method"], self.data.weights, self.data.rewards, seed=spec["seed"],
+                           n_seed=spec["n_seed"], **spec["options"])
 
     def _catch_up(self, repair: bool = False) -> None:
-        """Bring the method and the trials in line with the files (written by any process)."""
-        run = self.run
-        entries = run.read_jsonl(run.rollouts, required=ENTRY_KEYS, repair=repair)
+        """Bring the method and the trials in line with the storage (written by any process);
+        with ``repair`` also the derived files (state after the last trial, history.csv)."""
+        state, entries = self.storage.read(repair=repair)
+        where = getattr(self.storage, "path", None) or "the study"
+        self.method, self.trials, self._worst = self._new_method(), [], float(self.data.rewards.min())
         try:
-            state = torch.load(run.method_state, weights_only=True) if run.method_state.exists() else None
-        except Exception as err:  # a damaged or foreign file: refused without running anything in it
-            raise RunDirectoryError(f"{run.method_state} cannot be read ({type(err).__name__}); "
-                                    "the run directory is damaged") from None
-        self.method = make_method(self.spec["method"], self.data.weights, self.data.rewards, seed=self.spec["seed"],
-                                  n_seed=self.spec["n_seed"], **self.spec["options"])
-        self.trials, self._worst = [], float(self.data.rewards.min())
-        if state is None:
-            raise RunDirectoryError(f"{run.method_state} is missing; the study cannot be reopened")
-        if state["n_finished"] > len(entries):
-            raise RunDirectoryError(f"{run.rollouts} holds {len(entries)} trials but the method was told "
-                                    f"{state['n_finished']}: the file was cut; the study cannot be resumed")
-        self.method.load_state_dict(state["method"])
+            self.method.load_state_dict(state["method"])
+        except Exception as err:  # a state of another method or a damaged one
+            raise RunDirectoryError(f"{where}: method_state.pt does not fit the method {self.spec['method']} "
+                                    f"({type(err).__name__}: {err}); the run directory is damaged") from None
         for k, entry in enumerate(entries):
-            trial = _trial_from_entry(entry)
+            trial = _trial_from_entry(entry, f"{where} rollouts.jsonl line {k + 1}")
             if k < state["n_finished"]:
                 self.trials.append(trial)
                 self._worst = min(self._worst, trial.reward)
                 continue
             proposal = self.method.pending.get(trial.number)  # told, but the state after it was not saved
             if proposal is None or not torch.equal(proposal.weights, trial.weights):
-                raise RunDirectoryError(f"{run.rollouts} trial {trial.number} does not match the method's state")
+                raise RunDirectoryError(f"{where} rollouts.jsonl trial {trial.number} does not match the method's "
+                                        "state")
             self._apply(trial, proposal)
-        self._seen = _stamp(run.method_state)
         if repair and state["n_finished"] < len(entries):
-            self._save_state()
+            self.storage.save_state(self._state())
         if repair:
-            self._repair_csv()
-
-    def _repair_csv(self) -> None:
-        """Rewrite history.csv from rollouts.jsonl when a crash came between the two appends."""
-        lines = self.run.history_csv.read_text().splitlines(keepends=True) if self.run.history_csv.exists() else []
-        n_demo = len(self.data)
-        if len(lines) == 1 + n_demo + len(self.trials) and lines[-1].endswith("\n"):
-            return
-        rows = [self.csv.row(t.number, t.phase, t.reward, _metrics(t.info, self.spec), t.wall_time,
-                             t.info.get("error", "")) for t in self.trials]
-        buffer = io.StringIO()
-        csv.writer(buffer).writerows(rows)
-        self.run.write_atomic(self.run.history_csv, ("".join(lines[: 1 + n_demo]) + buffer.getvalue()).encode())
+            self.storage.repair(self.trials)
+        self._stale = False
 
 
-def as_run_directory(directory) -> RunDirectory | None:
-    """``directory`` as a :class:`RunDirectory` (None stays None)."""
-    if directory is None or isinstance(directory, RunDirectory):
-        return directory
-    return RunDirectory(directory)
+SPEC_KEYS = ("method", "options", "seed", "n_seed", "n_basis", "budget", "metric_names", "goals", "labels",
+             "created")
+MAX_REWARD = 1e150  # beyond this the surrogate's squares overflow float64 (1e154 ** 2 > 1.8e308)
 
 
-ENTRY_KEYS = ("rollout", "phase", "reward", "wall_time", "info", "point", "weights", "commanded", "executed")
+def check_reward(reward) -> float:
+    """``reward`` as a float: a real number (Python, numpy or a 0-d/1-element torch tensor or
+    numpy array), finite, of magnitude at most ``MAX_REWARD``; else ValueError."""
+    value = reward
+    if torch.is_tensor(reward) and reward.numel() == 1:
+        value = reward.item()
+    elif isinstance(reward, np.ndarray | np.generic) and reward.size == 1:
+        value = reward.item()
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"reward must be a finite number, got {reward!r}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ValueError(f"reward must be a finite number of magnitude at most {MAX_REWARD:g}, "
+                         f"got {reward!r}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"reward must be a finite number, got {reward!r}")
+    if abs(value) > MAX_REWARD:
+        raise ValueError(f"reward must be a finite number of magnitude at most {MAX_REWARD:g} (rescale the "
+                         f"rewards), got {reward!r}")
+    return value
+
+
+def _check_finite(value, name: str) -> None:
+    """ValueError naming the key of a non-finite (or float-overflowing) number in a JSON value."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _check_finite(item, f"{name}[{key!r}]")
+    elif isinstance(value, list | tuple):
+        for k, item in enumerate(value):
+            _check_finite(item, f"{name}[{k}]")
+    elif isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"{name} is {value!r}: a non-finite number cannot be recorded")
+    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > 2 ** 1023:
+        raise ValueError(f"{name} is too large to record as a number")
 
 
 def _entry(trial: Trial) -> dict:
@@ -353,69 +382,18 @@ def _entry(trial: Trial) -> dict:
     return entry if trial.context is None else {**entry, "context": trial.context.tolist()}
 
 
-def _trial_from_entry(entry: dict) -> Trial:
-    as_t = lambda x: torch.tensor(x, dtype=DTYPE)
+def _trial_from_entry(entry: dict, where: str) -> Trial:
+    """The trial of a rollouts.jsonl entry, or RunDirectoryError naming ``where``."""
+    state = entry.get("state", "complete")
+    if state not in ("complete", "failed"):
+        raise RunDirectoryError(f"{where}: state must be 'complete' or 'failed', got {state!r}")
+    if not is_finite_number(entry["reward"]) or not isinstance(entry["info"], dict):
+        raise RunDirectoryError(f"{where}: the reward must be a finite number and info an object")
     context = entry.get("context")
-    return Trial(int(entry["rollout"]), entry["phase"], as_t(entry["weights"]), as_t(entry["point"]),
-                 as_t(entry["commanded"]), entry.get("state", "complete"), float(entry["reward"]),
-                 as_t(entry["executed"]), entry["info"], entry["wall_time"], None if context is None else as_t(context))
-
-
-def _metrics(info: dict, spec: dict) -> dict:
-    return {name: info.get(name) for name in spec["metric_names"]}
-
-
-class _Nothing:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-
-class _Refreshing:
-    """The run's lock, and a catch-up with the files if another process changed them."""
-
-    def __init__(self, study: Study):
-        self.study = study
-        self.lock = study.run.lock(LOCK_WAIT_S)
-
-    def __enter__(self):
-        self.lock.__enter__()
-        if _stamp(self.study.run.method_state) != self.study._seen:
-            self.study._catch_up(repair=True)
-        return self
-
-    def __exit__(self, *exc):
-        return self.lock.__exit__(*exc)
-
-
-def _stamp(path: Path):
     try:
-        st = path.stat()
-    except FileNotFoundError:
-        return None
-    return st.st_ino, st.st_mtime_ns, st.st_size
-
-
-def _torch_bytes(obj) -> bytes:
-    buffer = io.BytesIO()
-    torch.save(obj, buffer)
-    return buffer.getvalue()
-
-
-def _npz_bytes(**arrays) -> bytes:
-    buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
-    return buffer.getvalue()
-
-
-def _read_demos(path: Path) -> tuple[list[torch.Tensor], torch.Tensor]:
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            n = sum(k.startswith("demo_") for k in npz.files)
-            demos = [torch.from_numpy(npz[f"demo_{i}"]).to(DTYPE) for i in range(n)]
-            rewards = torch.from_numpy(npz["rewards"]).to(DTYPE)
-    except (OSError, KeyError, ValueError, EOFError) as err:
-        raise RunDirectoryError(f"{path} cannot be read ({err}); the run directory is damaged") from None
-    return demos, rewards
+        as_t = lambda x: torch.tensor(x, dtype=DTYPE)
+        return Trial(int(entry["rollout"]), str(entry["phase"]), as_t(entry["weights"]), as_t(entry["point"]),
+                     as_t(entry["commanded"]), state, float(entry["reward"]), as_t(entry["executed"]),
+                     entry["info"], entry["wall_time"], None if context is None else as_t(context))
+    except (TypeError, ValueError, RuntimeError) as err:
+        raise RunDirectoryError(f"{where} cannot be read ({err})") from None

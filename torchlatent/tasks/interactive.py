@@ -21,6 +21,8 @@ from torchlatent.tasks.base import Rollout, StopRun
 
 EXCHANGE_DIR = "exchange"
 SETTLE_SECONDS = 1.0  # a reward file without a final newline is taken once unchanged this long
+MAX_REWARD_FILE = 4096  # bytes of a reward file read (two short lines)
+MAX_TRAJECTORY_FILE = 64 * 2**20  # bytes of a trajectory CSV read
 
 
 class InteractiveTask:
@@ -155,21 +157,31 @@ class InteractiveTask:
             reward = self._ask(f"execute {trajectory_file} on the robot, then enter the measured reward")
         executed_file = Path(f"{stem}.executed.csv")
         executed = path
+        info = {"file": str(trajectory_file), "request": request_id}
         if executed_file.exists():
             if executed_file.stat().st_mtime_ns >= request_file.stat().st_mtime_ns:
-                executed = read_trajectory(executed_file, names)
+                try:
+                    executed = read_trajectory(executed_file, names)
+                except (ValueError, OSError) as err:  # the reward stands; the commanded motion is recorded
+                    warnings.warn(f"{err}; the commanded trajectory is recorded as executed", RuntimeWarning,
+                                  stacklevel=2)
+                    info["executed_error"] = str(err)
             else:
                 self._warn_once(executed_file, str(executed_file.stat().st_mtime_ns),
                                 f"{executed_file} is older than request {request_id}: ignored as stale "
                                 "(the commanded trajectory is recorded as executed)")
-        return Rollout(executed, reward, {"file": str(trajectory_file), "request": request_id})
+        return Rollout(executed, reward, info)
 
     def _wait_for_reward(self, reward_file: Path, request_id: str) -> float:
         previous, since = None, time.monotonic()
         while True:
             try:
-                text = reward_file.read_bytes().decode("utf-8", errors="replace")
+                with reward_file.open("rb") as f:
+                    text = f.read(MAX_REWARD_FILE).decode("utf-8-sig", errors="replace")
             except FileNotFoundError:
+                text = None
+            except OSError as err:  # a directory, a file without read permission: waited on
+                self._warn_once(reward_file, type(err).__name__, f"{reward_file} cannot be read ({err}); waiting")
                 text = None
             if text != previous:
                 previous, since = text, time.monotonic()
@@ -231,10 +243,26 @@ def write_trajectory(destination, trajectory: torch.Tensor, names: list[str]) ->
 
 
 def read_trajectory(path: Path, names: list[str]) -> torch.Tensor:
-    """The DoF columns ``names`` of a trajectory CSV: (T, r)."""
-    with Path(path).open(encoding="utf-8-sig", newline="") as f:
-        rows = list(csv.DictReader(f))
+    """The DoF columns ``names`` of a trajectory CSV (at most ``MAX_TRAJECTORY_FILE`` bytes): (T, r).
+
+    Raises:
+        ValueError: naming the file (and the row): missing columns, a short row, a cell that is
+            not a finite number, a file too large.
+    """
+    with Path(path).open("rb") as f:
+        data = f.read(MAX_TRAJECTORY_FILE + 1)
+    if len(data) > MAX_TRAJECTORY_FILE:
+        raise ValueError(f"{path}: larger than {MAX_TRAJECTORY_FILE} bytes; not a trajectory file")
+    rows = list(csv.DictReader(io.StringIO(data.decode("utf-8-sig", errors="replace"), newline="")))
     missing = [n for n in names if rows and n not in rows[0]]
     if not rows or missing:
         raise ValueError(f"{path}: needs columns {names}")
-    return as_tensor([[float(r[n]) for n in names] for r in rows], str(path), ndim=2)
+    values = []
+    for k, row in enumerate(rows, start=2):
+        try:
+            values.append([float(row[n]) for n in names])
+            if not all(map(math.isfinite, values[-1])):
+                raise ValueError
+        except (TypeError, ValueError):
+            raise ValueError(f"{path} line {k}: every column {names} needs a finite number") from None
+    return as_tensor(values, str(path), ndim=2)
