@@ -318,3 +318,24 @@ def test_a_failed_derived_write_keeps_the_trial_and_is_repaired(tmp_path, reach,
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert [t.number for t in Study.load(tmp_path / "s").trials] == [0, 1]
+
+
+@pytest.mark.parametrize("change", [{"reward": "abc"}, {"reward": 1e308}, {"weights": None}, {"weights": [[1.0]] * 12},
+                                    {"context": [0.0, 1.0, 2.0]}])
+def test_item8_item13_crafted_warm_start_entries_name_the_directory(tmp_path, reach, change):
+    from torchlatent.study.earlier_runs import read_earlier_runs
+
+    study = new_study(tmp_path / "old", reach, context=[0.5])
+    study.ask()
+    study.tell(0, -0.1)
+    path = tmp_path / "old" / "rollouts.jsonl"
+    path.write_text(json.dumps({**json.loads(path.read_text()), **change}) + "\n")
+    with pytest.raises(ValueError, match=f"warm_start run {tmp_path / 'old'}: rollouts.jsonl entry 1"):
+        read_earlier_runs([str(tmp_path / "old")], 4, 3, torch.tensor([0.0]), None, None)
+
+
+def test_item13_deeply_nested_json_is_a_clear_error(tmp_path):
+    path = tmp_path / "rollouts.jsonl"
+    path.write_text("[" * 100000 + "]" * 100000 + "\n")
+    with pytest.raises(RunDirectoryError, match="line 1 is not valid JSON"):
+        RunDirectory.read_jsonl(path)

@@ -12,6 +12,7 @@ import torch
 
 from torchlatent._checks import DTYPE, as_tensor
 from torchlatent.methods.warm_start import WarmStart
+from torchlatent.study.records import MAX_REWARD, is_finite_number
 from torchlatent.study.run_directory import RunDirectory, RunDirectoryError
 
 
@@ -43,7 +44,7 @@ def read_earlier_runs(directories, n_basis: int, n_dof: int, context, context_sc
             raise ValueError(f"warm_start run {run.path} recorded no context (its task has none, or an older "
                              "version made it); it cannot warm-start a contextual run")
         entries = [e for e in run.read_jsonl(run.rollouts) if e.get("state", "complete") == "complete"]
-        dims = len(entries[0]["weights"]) if entries else D
+        dims = len(entries[0]["weights"]) if entries and isinstance(entries[0].get("weights"), list) else D
         if spec.get("n_basis") != n_basis or dims != D:
             raise ValueError(f"warm_start run {run.path} has {dims // spec.get('n_basis', 1)} DoF x "
                              f"{spec.get('n_basis')} basis functions, this run {n_dof} x {n_basis}: runs of "
@@ -51,7 +52,8 @@ def read_earlier_runs(directories, n_basis: int, n_dof: int, context, context_sc
         if len(spec["context"]) != context.shape[0]:
             raise ValueError(f"warm_start run {run.path} has a context of {len(spec['context'])} values, this "
                              f"run {context.shape[0]}")
-        for entry in entries:
+        for line, entry in enumerate(entries, start=1):
+            _check_entry(entry, D, context.shape[0], f"warm_start run {run.path}: rollouts.jsonl entry {line}")
             weights.append(entry["weights"])
             rewards.append(entry["reward"])
             contexts.append(entry.get("context", spec["context"]))
@@ -60,6 +62,20 @@ def read_earlier_runs(directories, n_basis: int, n_dof: int, context, context_sc
     return WarmStart(as_t(weights, (-1, D)), as_t(rewards, (-1,)), as_t(contexts, (-1, context.shape[0])),
                      context, scale, first)
 
+
+
+def _check_entry(entry, n_weights: int, n_context: int, where: str) -> None:
+    """ValueError naming ``where`` unless the entry has a finite reward of magnitude at most
+    MAX_REWARD, ``n_weights`` finite weights and (if it has one) a context of ``n_context`` numbers."""
+    reward = entry.get("reward")
+    if not is_finite_number(reward) or abs(reward) > MAX_REWARD:
+        raise ValueError(f"{where}: the reward must be a finite number of magnitude at most {MAX_REWARD:g}, "
+                         f"got {reward!r}")
+    for key, size in (("weights", n_weights), ("context", n_context)):
+        values = entry.get(key, [0.0] * size if key == "context" else None)
+        if (not isinstance(values, list) or len(values) != size
+                or not all(is_finite_number(v) for v in values)):
+            raise ValueError(f"{where}: {key} must be a list of {size} finite numbers")
 
 
 def resolve_runs(directories, own=None) -> list[str]:

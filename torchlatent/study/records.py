@@ -16,6 +16,7 @@ from pathlib import Path
 
 from torchlatent.study.run_directory import RunDirectory
 
+MAX_REWARD = 1e150  # beyond this the surrogate's squares overflow float64 (1e154 ** 2 > 1.8e308)
 FIXED_COLUMNS = ("method", "seed", "rollout", "phase", "reward")
 TAIL_COLUMNS = ("wall_time_s", "error")
 TEXT_COLUMNS = ("method", "phase", "error")

@@ -272,9 +272,9 @@ class RunDirectory:
         for number, line in enumerate(complete, start=1):
             try:
                 entry = json.loads(line)
-            except (json.JSONDecodeError, UnicodeDecodeError):
-                raise RunDirectoryError(f"{path} line {number} is not valid JSON; the file is left as it is "
-                                        "(remove or fix that line)") from None
+            except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
+                raise RunDirectoryError(f"{path} line {number} is not valid JSON (or nested too deeply); the file "
+                                        "is left as it is (remove or fix that line)") from None
             if not isinstance(entry, dict) or any(key not in entry for key in required):
                 missing = [k for k in required if not isinstance(entry, dict) or k not in entry]
                 raise RunDirectoryError(f"{path} line {number} lacks the keys {missing}")

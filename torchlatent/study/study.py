@@ -34,7 +34,7 @@ from torchlatent._checks import DTYPE, as_tensor, check_positive_int
 from torchlatent.methods import Method, Proposal, make_method, warm_start_method
 from torchlatent.primitives.demos import DemoSet
 from torchlatent.study.earlier_runs import read_earlier_runs, resolve_runs
-from torchlatent.study.records import is_finite_number
+from torchlatent.study.records import MAX_REWARD, is_finite_number
 from torchlatent.study.run_directory import RunDirectoryError
 from torchlatent.study.storage import open_storage
 from torchlatent.tasks.base import jsonable_info
@@ -334,7 +334,6 @@ class Study:
 
 SPEC_KEYS = ("method", "options", "seed", "n_seed", "n_basis", "budget", "metric_names", "goals", "labels",
              "created")
-MAX_REWARD = 1e150  # beyond this the surrogate's squares overflow float64 (1e154 ** 2 > 1.8e308)
 
 
 def check_reward(reward) -> float:
