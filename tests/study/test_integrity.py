@@ -339,3 +339,12 @@ def test_item13_deeply_nested_json_is_a_clear_error(tmp_path):
     path.write_text("[" * 100000 + "]" * 100000 + "\n")
     with pytest.raises(RunDirectoryError, match="line 1 is not valid JSON"):
         RunDirectory.read_jsonl(path)
+
+
+def test_item23_tell_executed_on_a_study_created_from_python(tmp_path, reach):
+    study = new_study(tmp_path / "s", reach)
+    trial = study.ask()
+    executed = tmp_path / "executed.csv"
+    assert main(["ask", str(tmp_path / "s"), "--out", str(executed)]) == 0
+    assert main(["tell", str(tmp_path / "s"), str(trial.number), "-0.5", "--executed", str(executed)]) == 0
+    assert [t.reward for t in Study.load(tmp_path / "s").trials] == [-0.5]

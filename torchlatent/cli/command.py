@@ -184,11 +184,15 @@ def _study_command(args) -> int:
 
 def _task_metrics(run_dir: Path, executed, reward: float, info: dict) -> dict:
     """The metrics the study's task declares, computed from the executed trajectory where the
-    robot side did not report them (feeding: distance_m, score); none for external tasks."""
+    robot side did not report them (feeding: distance_m, score); none for external tasks and
+    for studies created from Python (no config.yaml). Building the task runs the code its
+    config names: use --executed only on run directories you trust."""
     from torchlatent.cli.config import load_config
     from torchlatent.cli.runner import make_task
     from torchlatent.tasks.base import metrics_of
 
+    if not (run_dir / "config.yaml").is_file():
+        return {}
     config = load_config(run_dir / "config.yaml")
     task = make_task(config)
     if task is None:
