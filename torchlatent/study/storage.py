@@ -5,7 +5,9 @@ Both storages implement one small interface, the Study's only way to its files:
 * ``session()``: exclusive access for one ask or tell; yields True when another process changed
   the study since this one last read or wrote it (the Study then catches up).
 * ``hold()``: keep that access over many sessions (a driver's whole loop); re-entrant.
-* ``create(spec, demos, demo_rows, state)``, ``read()``: write a new study; read it back.
+* ``create(spec, demos, demo_rewards, demo_metrics, state)``, ``read()``: write a new study;
+  read back its method state and trial entries. ``state`` is always a function giving the
+  method's state dict, called only by a storage that writes it.
 * ``commit(line)``: append one finished trial's serialised entry: the commit point. It is
   rolled back if it fails, so it either happened (on disk, fsync'd) or did not.
 * ``record(row, state)``: what follows a commit and is derived from the trials (a history.csv
@@ -38,7 +40,7 @@ class InMemoryStorage:
 
     def __init__(self):
         self.lines: list[str] = []
-        self.state: dict | None = None
+        self.state = None  # the study's state function: read() calls it
 
     def prepare(self, overwrite: bool) -> None:
         """Nothing to make ready."""
@@ -57,20 +59,20 @@ class InMemoryStorage:
     def attach(self, spec: dict, n_demo: int) -> None:
         """Nothing to set up."""
 
-    def create(self, spec: dict, demos: dict, demo_rewards: list, demo_metrics: list, state: dict) -> None:
+    def create(self, spec: dict, demos: dict, demo_rewards: list, demo_metrics: list, state) -> None:
         self.state = state
 
     def read(self, repair: bool = False) -> tuple[dict, list[dict]]:
-        return self.state, [json.loads(line) for line in self.lines]
+        return self.state(), [json.loads(line) for line in self.lines]
 
     def commit(self, line: str) -> None:
         self.lines.append(line)
 
-    def record(self, trial, state: dict) -> None:
-        self.state = state
+    def record(self, trial, state) -> None:
+        """Nothing derived to write."""
 
-    def save_state(self, state: dict) -> None:
-        self.state = state
+    def save_state(self, state) -> None:
+        """The state is the live method's."""
 
     def repair(self, trials: list) -> None:
         """Nothing derived to rebuild."""
@@ -155,7 +157,7 @@ class RunDirectoryStorage:
                                     f"{self.run_id}): it was re-created; nothing was written")
 
     # ------------------------------------------------------------------ files
-    def create(self, spec: dict, demos: dict, demo_rewards: list, demo_metrics: list, state: dict) -> None:
+    def create(self, spec: dict, demos: dict, demo_rewards: list, demo_metrics: list, state) -> None:
         run = self.run
         self.attach(spec, len(demo_rewards))
         with run.lock():
@@ -195,13 +197,13 @@ class RunDirectoryStorage:
     def commit(self, line: str) -> None:
         self.run.append_jsonl(self.run.rollouts, line)
 
-    def record(self, trial, state: dict) -> None:
+    def record(self, trial, state) -> None:
         self.csv.append_row(self._row(trial))
         self.save_state(state)
 
-    def save_state(self, state: dict) -> None:
+    def save_state(self, state) -> None:
         buffer = io.BytesIO()
-        torch.save(state, buffer)
+        torch.save(state(), buffer)
         self.run.write_atomic(self.run.method_state, buffer.getvalue())
         self._seen = _stamp(self.run.method_state)
 

@@ -13,8 +13,10 @@ be warm-started from earlier studies at other contexts (``warm_start=[dir, ...]`
 Files (see :class:`torchlatent.study.run_directory.RunDirectory`): ``study.json`` (method, options,
 seed), ``demos.npz`` (demonstrations and their rewards), ``rollouts.jsonl`` (every finished
 trial, append-only: the source of truth), ``method_state.pt`` (the method's state after the last
-ask or tell, replaced atomically), ``history.csv``. Every ask and tell runs under the directory's
-lock and first catches up with what other processes wrote. Asking while trials are pending
+ask or tell, replaced atomically), ``history.csv``; kept by a storage
+(:mod:`torchlatent.study.storage`; in memory for ``directory=None``). Every ask and tell runs
+under the directory's lock, checks the run id and first catches up with what other processes
+wrote; a tell commits at one point (see :class:`Study`). Asking while trials are pending
 returns them again (a crashed client re-asks and gets the same motion).
 """
 
@@ -144,7 +146,7 @@ class Study:
         study = cls(storage, spec, data, instance)
         arrays = {"rewards": data.rewards.numpy(), **{f"demo_{i}": d.numpy() for i, d in enumerate(data.trajectories)}}
         storage.create(spec, arrays, data.rewards.tolist(), demo_metrics or [{} for _ in range(len(data))],
-                       study._state())
+                       study._state)
         return study
 
     @classmethod
@@ -178,7 +180,7 @@ class Study:
             if new > 0:
                 self._stale = True
                 trials += [self._trial(p) for p in self.method.ask(new)]
-                self.storage.save_state(self._state())
+                self.storage.save_state(self._state)
                 self._stale = False
             if not trials:
                 raise ValueError(f"the study has used its whole budget of {budget} trials")
@@ -239,7 +241,7 @@ class Study:
             self._stale = True
             self._apply(trial, proposal)
             try:
-                self.storage.record(trial, self._state())
+                self.storage.record(trial, self._state)
             except (OSError, ValueError) as err:
                 warnings.warn(f"trial {number} is recorded, but writing what follows from it failed "
                               f"({type(err).__name__}: {err}); history.csv and method_state.pt are rebuilt "
@@ -326,7 +328,7 @@ class Study:
                                         "state")
             self._apply(trial, proposal)
         if repair and state["n_finished"] < len(entries):
-            self.storage.save_state(self._state())
+            self.storage.save_state(self._state)
         if repair:
             self.storage.repair(self.trials)
         self._stale = False
