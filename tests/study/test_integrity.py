@@ -348,3 +348,22 @@ def test_item23_tell_executed_on_a_study_created_from_python(tmp_path, reach):
     assert main(["ask", str(tmp_path / "s"), "--out", str(executed)]) == 0
     assert main(["tell", str(tmp_path / "s"), str(trial.number), "-0.5", "--executed", str(executed)]) == 0
     assert [t.reward for t in Study.load(tmp_path / "s").trials] == [-0.5]
+
+
+def test_the_driver_holds_a_new_directory_locked_from_its_creation_to_the_end(tmp_path, reach):
+    from torchlatent.study.run_directory import RunDirectoryBusy
+
+    _, demos, _ = reach
+    seen = []
+
+    def another_writer(record, history):
+        with pytest.raises(RunDirectoryBusy):
+            with RunDirectory(tmp_path / "r").lock():
+                pass
+        seen.append(record.rollout)
+
+    driver.optimize(InfoTask({}), demos, "cmaes", budget=1, n_seed=2, n_basis=4, directory=tmp_path / "r",
+                    progress=False, callback=another_writer, popsize=3)
+    assert seen == [0, 1, 2]
+    with RunDirectory(tmp_path / "r").lock():  # released at the end
+        pass

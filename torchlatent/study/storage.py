@@ -160,6 +160,8 @@ class RunDirectoryStorage:
     def create(self, spec: dict, demos: dict, demo_rewards: list, demo_metrics: list, state) -> None:
         run = self.run
         self.attach(spec, len(demo_rewards))
+        while self._holds:  # a hold() begun before the directory was a run holds it from now on
+            self._holds.pop().enter_context(run.lock())
         with run.lock():
             if run.has_study:
                 raise RunDirectoryError(f"{run.path} already holds a study")
@@ -171,8 +173,6 @@ class RunDirectoryStorage:
             self.csv.start(demo_rewards, demo_metrics)
             self.save_state(state)
             run.write_atomic(run.study, json.dumps(spec, indent=1).encode())  # last: the study now exists
-        while self._holds:  # a hold() begun before the directory was a run holds it from now on
-            self._holds.pop().enter_context(run.lock())
 
     def read(self, repair: bool = False) -> tuple[dict, list[dict]]:
         """The method's saved state and the trials' entries.
