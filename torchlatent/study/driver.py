@@ -45,7 +45,9 @@ def optimize(task: Task, demos, method: str = "mi-gplvm", budget: int = 40, n_se
     The demos' rewards come from ``task.reward`` (or ``demo_rewards``); the method is fitted to
     them; then batches of ``batch_size`` trials are asked, executed and told until
     ``n_seed + budget`` rollouts are done (every method gets the same number of executions). A
-    rollout that raises, or returns a non-finite reward, is a failed trial (the method is told
+    rollout that raises, returns a non-finite reward (or one beyond 1e150) or an info that cannot be
+    recorded (:meth:`Study.check_info`: NaN, a metric that is not a number; the error names the key)
+    is a failed trial (the method is told
     the worst reward so far) unless ``on_failure="stop"``; :class:`torchlatent.tasks.base.StopRun`
     ends the run.
 
