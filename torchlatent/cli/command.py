@@ -101,6 +101,9 @@ def _dispatch(args) -> int:
             return 0
         names = [f"q{j}" for j in range(trajectory.shape[1])]
         if args.out:
+            from torchlatent.study.run_directory import RunDirectory
+
+            RunDirectory(args.run_dir).check_not_run_file(args.out, "--out")
             write_trajectory(Path(args.out), trajectory, names)
         write_trajectory(sys.stdout, trajectory, names)
     elif args.command == "render":
@@ -150,12 +153,15 @@ def _study_command(args) -> int:
     study = Study.load(args.run_dir)
     names = [f"q{j}" for j in range(study.data.trajectories[0].shape[1])]
     if args.command == "ask":
+        if args.out:
+            study.storage.run.check_not_run_file(args.out, "--out")
         trials = study.ask(args.n)
         for trial in trials:
             line = f"{trial.number} {trial.phase}"
             if args.out:
                 out = Path(args.out)
                 path = out if args.n == 1 else out.with_name(f"{out.stem}_{trial.number}{out.suffix or '.csv'}")
+                study.storage.run.check_not_run_file(path, "--out")
                 write_trajectory(path, trial.trajectory, names)
                 line += f" {path}"
             print(line)
@@ -180,11 +186,15 @@ def _study_command(args) -> int:
 
 def _task_metrics(run_dir: Path, executed, reward: float, info: dict) -> dict:
     """The metrics the study's task declares, computed from the executed trajectory where the
-    robot side did not report them (feeding: distance_m, score); none for external tasks."""
+    robot side did not report them (feeding: distance_m, score); none for external tasks and
+    for studies created from Python (no config.yaml). Building the task runs the code its
+    config names: use --executed only on run directories you trust."""
     from torchlatent.cli.config import load_config
     from torchlatent.cli.runner import make_task
     from torchlatent.tasks.base import metrics_of
 
+    if not (run_dir / "config.yaml").is_file():
+        return {}
     config = load_config(run_dir / "config.yaml")
     task = make_task(config)
     if task is None:
