@@ -93,7 +93,7 @@ def test_tiny_end_to_end_run_of_each_method(tmp_path, method):
     with (out / "history.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert tuple(rows[0].keys()) == ("method", "seed", "rollout", "phase", "reward", "distance_m", "score",
-                                     "context_0", "context_1", "context_2", "wall_time_s", "error")
+                                     "context_0", "context_1", "context_2", "wall_time_s", "error", "state")
     demo_rows = [r for r in rows if r["phase"] == "demo"]
     run_rows = [r for r in rows if r["phase"] != "demo"]
     assert len(demo_rows) == 12 and len(run_rows) == 6

@@ -31,7 +31,7 @@ DEFAULTS: dict = {
         "space": "cartesian",  # feeding: cartesian (r = 3 ee positions) | joint (r = 7 joint angles)
         "robot": "wam",  # feeding: wam | panda | path/to/scene.xml (an MJCF feeding scene with your arm)
         "ee": "",  # feeding with a scene file: its ee site or body (default "ee")
-        "n_demos": 50,
+        "n_demos": 0,  # demos used, the first of the file; 0: all of the file (generated: 50)
         "demos": "default",  # default (shipped file) | generate | a .npy/.npz/.csv file or a CSV directory
         "demo_seed": 0,
         "target": "",  # custom: "module:Class" of the task
@@ -273,9 +273,11 @@ def validate(config: dict) -> None:
     bowl = config["task"]["bowl"]
     if len(bowl) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in bowl):
         raise ConfigError(f"config key 'task.bowl' must be [x, y, z] in metres, got {bowl!r}")
-    for key in ("budget", "task.n_demos", "task.workers", "method.n_basis", "method.n_seed", "method.batch_size"):
+    for key in ("budget", "task.workers", "method.n_basis", "method.n_seed", "method.batch_size"):
         if get_key(config, key) < 1:
             raise ConfigError(f"config key {key!r} must be >= 1, got {get_key(config, key)}")
+    if config["task"]["n_demos"] < 0:
+        raise ConfigError(f"config key 'task.n_demos' must be >= 0 (0: all), got {config['task']['n_demos']}")
     for name, cls in methods.items():  # options that do not go together (each was checked as it was set)
         section = config_section(name)
         try:

@@ -15,6 +15,7 @@ from torchlatent.methods import SeededSurrogateMethod, config_section, registry
 from torchlatent.objects import import_object
 from torchlatent.primitives.io import load_demonstrations
 from torchlatent.study.checkpoint import save_checkpoint
+from torchlatent.study.columns import describe_demos
 from torchlatent.study.driver import optimize
 from torchlatent.study.history import History
 from torchlatent.study.records import is_finite_number, read_history_csv, summarise
@@ -44,10 +45,10 @@ def make_task(config: dict):
 
 
 def load_demos(config: dict, task) -> torch.Tensor:
-    """The ``task.n_demos`` first demonstrations of ``task.demos``: (N, T, r)."""
+    """The ``task.n_demos`` first demonstrations of ``task.demos`` (0: all of them; 50 generated): (N, T, r)."""
     source, n = config["task"]["demos"], config["task"]["n_demos"]
     if source == "generate" or (source == "default" and not isinstance(task, FeedingTask)):
-        return task.demonstrations(n, seed=config["task"]["demo_seed"])
+        return task.demonstrations(n or GENERATED_DEMOS, seed=config["task"]["demo_seed"])
     if source == "default":
         demos = task.load_demonstrations()
     else:
@@ -55,9 +56,17 @@ def load_demos(config: dict, task) -> torch.Tensor:
             demos = load_demonstrations(source)
         except ValueError as err:
             raise ConfigError(f"config key 'task.demos': {err}") from None
+    return _first_demos(demos, n, source)
+
+
+GENERATED_DEMOS = 50  # task.n_demos = 0 for generated demos
+
+
+def _first_demos(demos: torch.Tensor, n: int, source) -> torch.Tensor:
+    """The first ``n`` of ``demos`` (0: all)."""
     if demos.shape[0] < n:
         raise ConfigError(f"config key 'task.n_demos' = {n} but {source} holds only {demos.shape[0]} demos")
-    return demos[:n].to(torch.float64)
+    return demos[: n or demos.shape[0]].to(torch.float64)
 
 
 def method_options(config: dict) -> dict:
@@ -134,6 +143,8 @@ def _check_same_config(run: RunDirectory, config: dict) -> None:
 
     saved = with_defaults(saved, {k: v for k, v in config.items() if k not in DEFAULTS})  # older versions' files
 
+    if isinstance(saved.get("budget"), int) and config["budget"] > saved["budget"]:
+        saved = {**saved, "budget": config["budget"]}  # a larger budget: the run continues
     if without_dir(saved) != without_dir(config):
         raise ConfigError(f"output.dir {run.path} holds a run with a different config; cannot resume it")
 
@@ -213,6 +224,7 @@ def run_experiment(config: dict, resume: bool = False, overwrite: bool = False, 
             if hasattr(task, "attach_run"):
                 finished = len(RunDirectory.read_jsonl(run.rollouts)) if run.has_study else 0
                 task.attach_run(run.path, run.run_id, finished)
+            _extend_budget(run, m["n_seed"] + config["budget"])
             history = optimize(task, demos, m["name"], config["budget"], m["n_seed"], config["seed"], directory=run,
                                n_basis=m["n_basis"], on_failure=config["task"]["on_failure"], progress=progress,
                                demo_rewards=rewards, batch_size=m["batch_size"], workers=config["task"]["workers"],
@@ -221,6 +233,19 @@ def run_experiment(config: dict, resume: bool = False, overwrite: bool = False, 
             return write_outputs(run, config, history, task, demos)
     except RunDirectoryError as err:
         raise ConfigError(str(err)) from None
+
+
+def _extend_budget(run: RunDirectory, total: int) -> None:
+    """A resumed run with a larger budget: the study's budget raised to ``total`` trials, and
+    config.yaml rewritten with the new budget."""
+    if not run.has_study:
+        return
+    budget = RunDirectory.read_json(run.study)["budget"]
+    if budget is not None and total > budget:
+        Study.load(run).extend(total - budget)
+        config = yaml.safe_load(run.config.read_text())
+        config["budget"] = total - config["method"]["n_seed"]
+        run.write_atomic(run.config, dump_config_text(config).encode())
 
 
 def write_outputs(run: RunDirectory, config: dict, history: History, task, demos) -> dict:
@@ -267,12 +292,18 @@ def create_study(config: dict) -> Study:
         scale = None if context is None else context_scale_of(task, context)
         via = via_points_of(task, demos) if config["via_point_hint"] else None
         try:
-            return Study.create(run, demos, rewards, method=m["name"], n_seed=m["n_seed"], seed=config["seed"],
-                                n_basis=m["n_basis"], budget=m["n_seed"] + config["budget"], metric_names=names,
-                                goals=goals, demo_metrics=metrics, context=context, context_scale=scale,
-                                warm_start=config["warm_start"], via_points=via, **method_options(config))
+            study = Study.create(run, demos, rewards, method=m["name"], n_seed=m["n_seed"], seed=config["seed"],
+                                 n_basis=m["n_basis"], budget=m["n_seed"] + config["budget"], metric_names=names,
+                                 goals=goals, demo_metrics=metrics, context=context, context_scale=scale,
+                                 warm_start=config["warm_start"], via_points=via, **method_options(config))
         except ValueError as err:
             raise ConfigError(str(err)) from None
+        columns = describe_demos(config["task"]["demos"]) if task is None or config["task"]["demos"] not in \
+            ("default", "generate") else None
+        if columns is not None and len(columns["names"]) == demos.shape[-1]:
+            study.spec = {**study.spec, "columns": columns}  # the user's names and duration for ask / tell
+            run.write_atomic(run.study, json.dumps(study.spec, indent=1).encode())
+        return study
 
 
 def _external_demos(config: dict) -> torch.Tensor:
@@ -280,11 +311,7 @@ def _external_demos(config: dict) -> torch.Tensor:
         demos = load_demonstrations(config["task"]["demos"])
     except ValueError as err:
         raise ConfigError(f"config key 'task.demos': {err}") from None
-    n = config["task"]["n_demos"]
-    if demos.shape[0] < n:
-        raise ConfigError(f"config key 'task.n_demos' = {n} but {config['task']['demos']} holds only "
-                          f"{demos.shape[0]} demos")
-    return demos[:n].to(torch.float64)
+    return _first_demos(demos, config["task"]["n_demos"], config["task"]["demos"])
 
 
 def open_run(run_dir) -> tuple[RunDirectory, dict]:

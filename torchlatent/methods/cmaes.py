@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import cma
 import numpy as np
 import torch
 
@@ -42,6 +41,8 @@ class CMAES(Method):
         options = {"CMA_stds": W.std(0).clamp_min(1e-6).numpy(), "seed": self.seed + 1, "verbose": -9}
         if self.options["popsize"]:
             options["popsize"] = self.options["popsize"]
+        import cma  # on first use: the package takes seconds to import, and most runs use other methods
+
         self.es = cma.CMAEvolutionStrategy(W.mean(0).numpy(), self.options["sigma"], options)
         self.generation: list[np.ndarray] = []  # candidates of the current generation
         self.generation_rewards: list[float | None] = []

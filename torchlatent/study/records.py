@@ -1,7 +1,11 @@
 """history.csv and summaries of a run: the reward plus whatever metrics the task declares.
 
 Columns: ``method, seed, rollout, phase, reward, <metrics...>, [context_0, ...], wall_time_s,
-error``; the context columns only for a task with a context (the feeding task's bowl centre).
+error, state``; the context columns only for a task with a context (the feeding task's bowl centre).
+``state`` is ``complete`` or ``failed`` (empty for the demos); a failed trial's reward cell is
+empty (the method was told the worst reward so far, rollouts.jsonl keeps it), so that a mean
+over the column is not fooled. A file written before the ``state`` column existed keeps its
+columns when rows are appended to it.
 The demos' rows come first (phase ``demo``), then one row per finished trial, appended and
 fsync'd as it finishes. ``rollout`` is the trial number; rewards and metrics are written with ``repr`` so the
 file holds every bit of the float64 values.
@@ -16,8 +20,8 @@ import os
 from pathlib import Path
 
 FIXED_COLUMNS = ("method", "seed", "rollout", "phase", "reward")
-TAIL_COLUMNS = ("wall_time_s", "error")
-TEXT_COLUMNS = ("method", "phase", "error")
+TAIL_COLUMNS = ("wall_time_s", "error", "state")
+TEXT_COLUMNS = ("method", "phase", "error", "state")
 
 
 class HistoryCSV:
@@ -35,22 +39,36 @@ class HistoryCSV:
         self.method, self.seed = method, seed
         self.metric_names = tuple(metric_names)
         self.context = [] if context is None else [repr(float(v)) for v in context]
-        self.columns = (FIXED_COLUMNS + self.metric_names + tuple(f"context_{i}" for i in range(len(self.context)))
-                        + TAIL_COLUMNS)
+        self.all_columns = (FIXED_COLUMNS + self.metric_names + tuple(f"context_{i}" for i in range(len(self.context)))
+                            + TAIL_COLUMNS)
+        self.columns = self.all_columns
+        if self.path.is_file() and self._header() == list(self.all_columns[:-1]):
+            self.columns = self.all_columns[:-1]  # a file of an earlier version, without ``state``
+
+    def _header(self) -> list[str]:
+        with self.path.open(newline="") as f:
+            return next(csv.reader(f), [])
 
     def start(self, demo_rewards: list[float], demo_metrics: list[dict]) -> None:
         """Write the file afresh: header and demo rows."""
-        rows = [self.row("", "demo", r, m, None, "") for r, m in zip(demo_rewards, demo_metrics)]
+        self.columns = self.all_columns
+        rows = [self.row("", "demo", r, m, None, "", state="") for r, m in zip(demo_rewards, demo_metrics)]
         self._write("w", [self.columns, *rows])
 
-    def append(self, number: int, phase: str, reward: float, metrics: dict, wall_time: float, error: str) -> None:
+    def append(self, number: int, phase: str, reward: float, metrics: dict, wall_time: float, error: str,
+               state: str = "complete") -> None:
         """Append one trial's row and force it to disk."""
-        self._write("a", [self.row(number, phase, reward, metrics, wall_time, error)])
+        self._write("a", [self.row(number, phase, reward, metrics, wall_time, error, state)])
 
-    def row(self, number, phase: str, reward: float, metrics: dict, wall_time, error: str) -> list:
+    def row(self, number, phase: str, reward: float, metrics: dict, wall_time, error: str,
+            state: str = "complete") -> list:
+        """One row; a ``failed`` trial's reward cell is empty."""
         values = [_number(metrics.get(name)) for name in self.metric_names]
-        return [self.method, self.seed, number, phase, repr(float(reward)), *values, *self.context,
-                "" if wall_time is None else f"{wall_time:.3f}", error or ""]
+        stated = "state" in self.columns  # an earlier version's file: no state, a failed trial's reward written
+        cell = "" if stated and state == "failed" else repr(float(reward))
+        row = [self.method, self.seed, number, phase, cell, *values, *self.context,
+               "" if wall_time is None else f"{wall_time:.3f}", error or "", state]
+        return row if stated else row[:-1]
 
     def _write(self, mode: str, rows: list) -> None:
         buffer = io.StringIO()
@@ -96,7 +114,8 @@ def summarise(rows: list[dict], demo_rewards: list[float], goals: dict, n_seed: 
             k of ``checkpoints`` that the run reached.
     """
     def best_of(subset: list[dict]) -> dict:
-        return max(subset, key=lambda r: r["reward"]) if subset else {}
+        scored = [r for r in subset if r["reward"] is not None]  # a failed trial's reward is empty
+        return max(scored, key=lambda r: r["reward"]) if scored else {}
 
     best = best_of(rows)
     summary = {

@@ -68,6 +68,11 @@ class Trial:
     wall_time: float | None = None
     context: torch.Tensor | None = None
 
+    def __repr__(self) -> str:  # the tensors by shape: a (100, 7) trajectory is not printed
+        reward = "" if self.reward is None else f", reward={self.reward!r}"
+        return (f"Trial(number={self.number}, phase={self.phase!r}, state={self.state!r}{reward}, "
+                f"trajectory=<{tuple(self.trajectory.shape)}>, weights=<{tuple(self.weights.shape)}>)")
+
 
 class Study:
     """The ask/tell loop of one method on one set of demonstrations; see the module docstring.
@@ -203,7 +208,8 @@ class Study:
                 an executed trajectory of the wrong shape, info that is not JSON-like.
         """
         if not is_finite_number(reward):
-            raise ValueError(f"reward must be a finite number, got {reward!r}")
+            kind = "" if isinstance(reward, float) else f" of type {type(reward).__name__}"
+            raise ValueError(f"reward must be a finite number (a float), got {reward!r}{kind}")
         return self._finish(number, float(reward), executed, info, failed=False)
 
     def fail(self, number: int, error: str) -> Trial:
@@ -232,7 +238,7 @@ class Study:
             if self.run is not None:
                 self.run.append_jsonl(self.run.rollouts, _entry(trial))  # the commit point
                 self.csv.append(trial.number, trial.phase, trial.reward, _metrics(info, self.spec),
-                                trial.wall_time, info.get("error", ""))
+                                trial.wall_time, info.get("error", ""), trial.state)
             self._apply(trial, proposal)
             self._save_state()
         return trial
@@ -329,10 +335,54 @@ class Study:
         if len(lines) == 1 + n_demo + len(self.trials) and lines[-1].endswith("\n"):
             return
         rows = [self.csv.row(t.number, t.phase, t.reward, _metrics(t.info, self.spec), t.wall_time,
-                             t.info.get("error", "")) for t in self.trials]
+                             t.info.get("error", ""), t.state) for t in self.trials]
         buffer = io.StringIO()
         csv.writer(buffer).writerows(rows)
         self.run.write_atomic(self.run.history_csv, ("".join(lines[: 1 + n_demo]) + buffer.getvalue()).encode())
+
+    # ------------------------------------------------------------------ several workers, longer studies
+    def ask_new(self, n: int | None = None) -> Trial | list[Trial]:
+        """New trials only (``n=None``: one), for a worker that wants its own motion while others
+        execute theirs: the pending trials are not handed out again but passed to the acquisition
+        as pending points, so the new ones keep away from them. (``ask`` re-asks pending trials
+        first, the safe choice after a crash.)
+
+        Raises:
+            ValueError: the budget leaves fewer than ``n`` new trials (none is then asked).
+        """
+        count = 1 if n is None else check_positive_int(n, "n")
+        with self._locked():
+            budget = self.spec["budget"]
+            left = None if budget is None else budget - self.method.n_proposed
+            if left is not None and left < count:
+                raise ValueError(f"the study's budget of {budget} trials leaves {left} new trials, not {count} "
+                                 "(extend it with Study.extend or torchlatent study RUN --budget N)")
+            trials = [self._trial(p) for p in self.method.ask(count)]
+            self._save_state()
+        return trials[0] if n is None else trials
+
+    def extend(self, n: int) -> int:
+        """Add ``n`` trials to the budget (study.json replaced atomically); returns the new budget.
+        Other processes' live ``Study`` objects see it once they load the study again.
+
+        Raises:
+            ValueError: ``n`` not a positive int; a study without a budget (it has no end).
+        """
+        n = check_positive_int(n, "n")
+        with self._locked():
+            spec = self.spec if self.run is None else self.run.read_json(self.run.study)
+            if spec["budget"] is None:
+                raise ValueError("the study has no budget to extend (budget=None: it has no end)")
+            spec = {**spec, "budget": spec["budget"] + n}
+            if self.run is not None:
+                self.run.write_atomic(self.run.study, json.dumps(spec, indent=1).encode())
+            self.spec = spec
+        return spec["budget"]
+
+    def __repr__(self) -> str:
+        where = "in memory" if self.run is None else str(self.run.path)
+        return (f"Study({where}, method={self.spec['method']!r}, finished={self.n_finished}, "
+                f"pending={len(self.method.pending)}, budget={self.budget})")
 
 
 def as_run_directory(directory) -> RunDirectory | None:

@@ -1,0 +1,217 @@
+"""The study subcommands as a lab uses them: any float reward, failed trials, trials / best /
+status / plot of a study, a budget that grows, workers that want distinct trials, the user's
+column names, truncated executed files, --version, help, logging."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from torchlatent import Study
+from torchlatent.cli import main
+from torchlatent.study.records import read_history_csv
+
+NAMES = [f"panda_joint{j}" for j in range(1, 4)]
+
+
+def write_demos(folder, n=20, steps=30, duration=2.5):
+    """``n`` timed CSV demos (one table) with the user's joint names, and their rewards (.npy)."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for d in range(n):
+        t = np.linspace(0.0, duration, steps)
+        offset = rng.normal(0.0, 0.05, 3)
+        for tk in t:
+            s = tk / duration
+            rows.append([d, repr(float(tk)), *(repr(float(np.sin(s * (j + 1)) + offset[j])) for j in range(3))])
+    demos = folder / "demos.csv"
+    with demos.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["demo", "time", *NAMES])
+        writer.writerows(rows)
+    rewards = folder / "rewards.npy"
+    np.save(rewards, -rng.uniform(0.01, 0.1, n))
+    return demos, rewards
+
+
+def make_study(tmp_path, *extra):
+    demos, rewards = write_demos(tmp_path)
+    run = tmp_path / "robot"
+    args = ["study", "experiments/configs/feeding.yaml", "task.name=external", f"task.demos={demos}",
+            "task.n_demos=0", f"task.demo_rewards={rewards}", f"output.dir={run}", "method.name=reps",
+            "method.n_seed=3", "method.n_basis=5", "budget=4", *extra]
+    assert main(args) == 0
+    return run
+
+
+@pytest.fixture
+def study_dir(tmp_path):
+    return make_study(tmp_path)
+
+
+def ask(run, capsys, *extra):
+    capsys.readouterr()
+    assert main(["ask", str(run), *extra]) == 0
+    return capsys.readouterr().out.split()
+
+
+# ---------------------------------------------------------------------- 1: any float reward
+@pytest.mark.parametrize("spelling", ["-1.23e-05", "-1E-3", "-0.05", "-.5", "-7", "1e-3", "+2.5"])
+def test_tell_takes_every_float_spelling(study_dir, capsys, spelling):
+    number = ask(study_dir, capsys)[0]
+    assert main(["tell", str(study_dir), number, spelling]) == 0
+    assert Study.load(study_dir, read_only=True).trials[0].reward == float(spelling)
+
+
+def test_tell_reward_option_and_refusals(study_dir, capsys):
+    number = ask(study_dir, capsys)[0]
+    assert main(["tell", str(study_dir), number, "--reward", "-2e-5"]) == 0
+    number = ask(study_dir, capsys)[0]
+    for bad, match in [("-inf", "finite number, got '-inf'; a trial that could not be executed is told with --fail"),
+                       ("nan", "finite number"), ("abc", "reward must be a number, got 'abc'")]:
+        assert main(["tell", str(study_dir), number, bad]) == 2
+        assert match in capsys.readouterr().err
+    assert main(["tell", str(study_dir), number, "-1", "--reward", "-2"]) == 2
+    assert "give the reward once" in capsys.readouterr().err
+    assert main(["tell", str(study_dir), number]) == 2
+    assert Study.load(study_dir, read_only=True).n_finished == 1
+
+
+# ---------------------------------------------------------------------- 5: failed trials
+def test_tell_fail_writes_an_empty_reward_and_a_state(study_dir, capsys):
+    first = ask(study_dir, capsys)[0]
+    assert main(["tell", str(study_dir), first, "-0.02"]) == 0
+    second = ask(study_dir, capsys)[0]
+    assert main(["tell", str(study_dir), second, "-0.01", "--fail", "x"]) == 2
+    assert "--fail takes no reward" in capsys.readouterr().err
+    assert main(["tell", str(study_dir), second, "--fail", "unsafe: joint limit"]) == 0
+    rows = [r for r in read_history_csv(study_dir / "history.csv") if r["phase"] != "demo"]
+    assert [(r["state"], r["reward"], r["error"]) for r in rows] == [
+        ("complete", -0.02, ""), ("failed", None, "unsafe: joint limit")]
+    study = Study.load(study_dir, read_only=True)
+    assert study.trials[1].state == "failed" and study.trials[1].reward < -0.02  # the method got the worst
+
+
+# ---------------------------------------------------------------------- 2: outputs of a study
+def test_trials_best_status_and_plot_of_a_study(study_dir, capsys, tmp_path):
+    for reward in ("-0.03", "-0.001"):
+        number = ask(study_dir, capsys)[0]
+        assert main(["tell", str(study_dir), number, reward]) == 0
+    number = ask(study_dir, capsys)[0]
+    assert main(["tell", str(study_dir), number, "--fail", "e-stop"]) == 0
+    ask(study_dir, capsys)  # one pending
+    capsys.readouterr()
+    assert main(["trials", str(study_dir), "--format", "json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [(r["number"], r["state"], r["reward"]) for r in rows] == [
+        (0, "complete", -0.03), (1, "complete", -0.001), (2, "failed", None), (3, "pending", None)]
+    assert main(["trials", str(study_dir), "--format", "csv"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "number,phase,state,reward,wall_time_s,error"
+    assert lines[2].startswith("1,search,complete,-0.001,")
+    assert main(["trials", str(study_dir)]) == 0
+    assert capsys.readouterr().out.splitlines()[4].split()[:3] == ["3", "search", "pending"]
+    out = tmp_path / "best.json"
+    assert main(["best", str(study_dir), "--out", str(out)]) == 0
+    assert "best: trial 1 (search), reward -0.001" in capsys.readouterr().out
+    best = json.loads(out.read_text())
+    assert best["trial"] == 1 and best["reward"] == -0.001 and np.array(best["trajectory"]).shape == (30, 3)
+    assert main(["best", str(study_dir), "--out", str(tmp_path / "best.csv")]) == 0
+    assert (tmp_path / "best.csv").read_text().splitlines()[0] == "time," + ",".join(NAMES)
+    assert main(["best", str(study_dir), "--out", str(study_dir / "x.json")]) == 2
+    assert "lies in the run directory" in capsys.readouterr().err
+    assert main(["status", str(study_dir), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["best_trial"] == 1 and summary["n_failed_rollouts"] == 1 and summary["pending"] == [3]
+    assert main(["plot", str(study_dir)]) == 0
+    printed = capsys.readouterr().out.split()
+    assert printed == [str(study_dir / "summary.json"), str(study_dir / "plots" / "learning_curve.png")]
+    assert json.loads((study_dir / "summary.json").read_text())["best_reward"] == -0.001
+
+
+def test_suggest_names_the_trial(study_dir, capsys):
+    capsys.readouterr()
+    assert main(["suggest", str(study_dir)]) == 0
+    captured = capsys.readouterr()
+    assert "trial 0 (search), not asked yet" in captured.err
+    assert captured.out.splitlines()[0] == "time," + ",".join(NAMES)
+
+
+# ---------------------------------------------------------------------- 3: a budget that grows
+def test_budget_extends_from_the_cli_and_python(study_dir, capsys):
+    for _ in range(7):
+        number = ask(study_dir, capsys)[0]
+        assert main(["tell", str(study_dir), number, "-0.05"]) == 0
+    assert main(["ask", str(study_dir)]) == 2
+    assert "whole budget of 7 trials" in capsys.readouterr().err
+    assert main(["study", str(study_dir), "--budget", "6"]) == 0
+    assert "budget 6 search trials (9 trials in all, 7 asked)" in capsys.readouterr().out
+    assert ask(study_dir, capsys)[0] == "7"
+    assert main(["study", str(study_dir), "--budget", "5"]) == 2
+    assert "a budget only grows" in capsys.readouterr().err
+    study = Study.load(study_dir)
+    assert study.extend(3) == 12 and Study.load(study_dir, read_only=True).budget == 12
+
+
+# ---------------------------------------------------------------------- 6: several workers
+def test_ask_new_gives_each_worker_its_own_trial(study_dir, capsys):
+    assert ask(study_dir, capsys)[0] == "0"
+    assert ask(study_dir, capsys)[0] == "0"  # the default: re-ask the pending trial
+    assert ask(study_dir, capsys, "--new")[0] == "1"
+    assert ask(study_dir, capsys, "--new", "--n", "2")[0::2] == ["2", "3"]
+    study = Study.load(study_dir, read_only=True)
+    weights = [t.weights for t in study.pending]
+    assert len(weights) == 4 and all(not (a == b).all() for i, a in enumerate(weights) for b in weights[i + 1:])
+    assert main(["ask", str(study_dir), "--new", "--n", "5"]) == 2
+    assert "leaves 3 new trials, not 5" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- 7, 8: the user's columns
+def test_ask_writes_the_users_columns_and_duration(study_dir, capsys, tmp_path):
+    study = Study.load(study_dir, read_only=True)
+    assert len(study.data) == 20  # task.n_demos=0: all demos of the file
+    out = tmp_path / "next.csv"
+    number = ask(study_dir, capsys, "--out", str(out))[0]
+    lines = out.read_text().splitlines()
+    assert lines[0] == "time," + ",".join(NAMES) and len(lines) == 31
+    assert float(lines[1].split(",")[0]) == 0.0 and float(lines[-1].split(",")[0]) == pytest.approx(2.5)
+    truncated = tmp_path / "short.csv"
+    truncated.write_text("\n".join(lines[:15]) + "\n")
+    assert main(["tell", str(study_dir), number, "-0.01", "--executed", str(truncated)]) == 2
+    assert "14 rows, but trial 0 was asked with 30 (a truncated file?)" in capsys.readouterr().err
+    assert main(["tell", str(study_dir), number, "-0.01", "--executed", str(out)]) == 0
+    assert Study.load(study_dir, read_only=True).trials[0].executed.shape == (30, 3)
+
+
+def test_n_demos_default_is_every_demo():
+    from torchlatent.cli.config import load_config
+
+    assert load_config()["task"]["n_demos"] == 0
+
+
+# ---------------------------------------------------------------------- 10, 11: conventions
+def test_version_help_and_did_you_mean(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out.startswith("torchlatent ")
+    for command in ("ask", "tell", "study", "status", "trials", "best"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = capsys.readouterr().out
+        assert "example:\n  torchlatent " + command in text and "``" not in text
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "``" not in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["staus", "x"])
+    assert "did you mean 'status'?" in capsys.readouterr().err
+
+
+def test_trial_and_study_reprs(study_dir):
+    study = Study.load(study_dir)
+    trial = study.ask()
+    assert repr(trial) == "Trial(number=0, phase='search', state='pending', trajectory=<(30, 3)>, weights=<(15,)>)"
+    assert "finished=0, pending=1, budget=7" in repr(study)
+    with pytest.raises(ValueError, match="got '-0.05' of type str"):
+        study.tell(0, "-0.05")
