@@ -195,7 +195,8 @@ def test_version_help_and_did_you_mean(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["--version"])
     assert exit_.value.code == 0 and capsys.readouterr().out.startswith("torchlatent ")
-    for command in ("ask", "tell", "study", "status", "trials", "best"):
+    for command in ("ask", "tell", "study", "status", "trials", "best", "run", "sweep", "suggest", "render", "plot",
+                    "demos"):
         with pytest.raises(SystemExit):
             main([command, "--help"])
         text = capsys.readouterr().out
@@ -215,3 +216,60 @@ def test_trial_and_study_reprs(study_dir):
     assert "finished=0, pending=1, budget=7" in repr(study)
     with pytest.raises(ValueError, match="got '-0.05' of type str"):
         study.tell(0, "-0.05")
+
+
+# ---------------------------------------------------------------------- 3: a run that continues
+def test_a_run_resumed_with_a_larger_budget_continues(tmp_path, capsys):
+    run = tmp_path / "run"
+    common = ["experiments/configs/feeding.yaml", "task.name=point-reach", "method.name=reps", "method.n_seed=3",
+              "task.n_demos=12", "method.reps.batch=3", "output.plots=false", f"output.dir={run}"]
+    assert main(["--quiet", "run", *common, "budget=2"]) == 0
+    assert main(["--quiet", "run", "--resume", *common, "budget=5"]) == 0
+    assert json.loads((run / "summary.json").read_text())["n_rollouts"] == 8
+    assert Study.load(run, read_only=True).budget == 8
+    assert main(["--quiet", "run", "--resume", *common, "budget=5"]) == 0  # the same budget: nothing to do
+    capsys.readouterr()
+    assert main(["--quiet", "run", "--resume", *common, "budget=4"]) == 2
+    assert "different config" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- 10, 11: warnings and logging
+def test_an_option_of_an_unselected_method_is_warned_about(caplog):
+    from torchlatent.cli.config import load_config, warn_unselected_options
+
+    for overrides in (["method.name=reps", "method.mi_gplvm.kappa=2"], ["method.name=reps", "method.reps.epsilon=0.5"]):
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="torchlatent"):
+            warn_unselected_options(overrides, load_config("experiments/configs/feeding.yaml", overrides))
+        warned = "override method.mi_gplvm.kappa=2 is ignored: method.name is 'reps'" in caplog.text
+        assert warned == ("kappa" in overrides[1]) and (warned or caplog.text == "")
+
+
+def test_verbose_and_quiet_set_the_torchlatent_logger(study_dir):
+    import logging
+
+    assert main(["--quiet", "status", str(study_dir)]) == 0
+    assert logging.getLogger("torchlatent").level == logging.WARNING
+    assert main(["-v", "status", str(study_dir)]) == 0
+    assert logging.getLogger("torchlatent").level == logging.DEBUG
+    assert main(["status", str(study_dir)]) == 0
+    assert logging.getLogger("torchlatent").level == logging.INFO
+
+
+# ---------------------------------------------------------------------- 12: the study's figure
+def test_study_figure_is_over_executions_with_named_goals(tmp_path):
+    from torchlatent.cli.study_plots import study_figure
+
+    demos = np.stack([np.stack([np.linspace(0, 1, 20) * (1 + 0.1 * k)] * 3, axis=1) for k in range(8)])
+    study = Study.create(tmp_path / "s", demos, -np.linspace(0.1, 0.2, 8), method="reps", n_seed=3, n_basis=4,
+                         budget=6, metric_names=("distance_m",), goals={"1cm": ("distance_m", 0.01)})
+    for reward, distance in [(-0.05, 0.03), (-0.01, 0.008), (-0.02, 0.02)]:
+        study.tell(study.ask().number, reward, info={"distance_m": distance})
+    study.fail(study.ask().number, "e-stop")
+    fig = study_figure(study)
+    reward_ax, metric_ax = fig.axes
+    assert reward_ax.lines[0].get_ydata().tolist() == [-0.05, -0.01, -0.01, -0.01]  # best so far, 4 executions
+    assert metric_ax.get_ylabel() == "distance_m" and metric_ax.lines[0].get_ydata().tolist() == [0.03, 0.008,
+                                                                                                  0.008, 0.008]
+    assert [t.get_text() for t in metric_ax.texts] == ["1cm: distance_m < 0.01"]
+    assert metric_ax.get_xlabel() == "executions (seed + search trials)"

@@ -14,41 +14,62 @@ import os
 import sys
 from pathlib import Path
 
-from torchlatent.cli.study_commands import STUDY_COMMANDS, dispatch, negative_rewards_as_options, plot_study, suggest
+from torchlatent.cli.study_commands import (
+    STUDY_COMMANDS,
+    HelpFormatter,
+    dispatch,
+    example,
+    negative_rewards_as_options,
+    plot_study,
+    suggest,
+)
 from torchlatent.cli.study_commands import add_parsers as add_study_parsers
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="torchlatent", description=DESCRIPTION,
                                      epilog="torchlatent COMMAND --help: the command's arguments and an example")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action=_Version, help="print the installed version and exit")
     parser.add_argument("-v", "--verbose", dest="log_verbose", action="store_true",
                         help="log what each step does (logging DEBUG)")
     parser.add_argument("-q", "--quiet", dest="log_quiet", action="store_true",
                         help="warnings and errors only, no progress bar")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    run = sub.add_parser("run", help="run one experiment from a YAML config")
+    fmt = HelpFormatter
+    run = sub.add_parser("run", formatter_class=fmt, help="run one experiment from a YAML config",
+                         epilog=example("torchlatent run experiments/configs/feeding.yaml seed=3 method.name=reps\n"
+                                        "torchlatent run experiments/configs/feeding.yaml --resume budget=60"))
     run.add_argument("config", help="YAML config file")
     run.add_argument("overrides", nargs="*", help="dotted key=value overrides, e.g. seed=3 method.name=reps")
-    run.add_argument("--resume", action="store_true", help="continue the run in output.dir")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the run in output.dir (a larger budget continues it further)")
     run.add_argument("--overwrite", action="store_true", help="replace a run already in output.dir")
     run.add_argument("--quiet", action="store_true", help="no progress bar (as torchlatent --quiet run)")
-    sweep = sub.add_parser("sweep", help="run sweep.methods x sweep.seeds in parallel processes (resumable)")
-    sweep.add_argument("config")
-    sweep.add_argument("overrides", nargs="*")
-    suggest = sub.add_parser("suggest", help="print the trajectory a run would execute next, executing nothing")
+    sweep = sub.add_parser("sweep", formatter_class=fmt,
+                           help="run sweep.methods x sweep.seeds in parallel processes (resumable)",
+                           epilog=example("torchlatent sweep experiments/configs/feeding.yaml sweep.seeds=[0,1,2]"))
+    sweep.add_argument("config", help="YAML config file")
+    sweep.add_argument("overrides", nargs="*", help="dotted key=value overrides, e.g. sweep.workers=2")
+    suggest = sub.add_parser("suggest", formatter_class=fmt,
+                             help="print the trajectory a run would execute next, executing nothing",
+                             epilog=example("torchlatent suggest runs/robot --out next.csv"))
     suggest.add_argument("run_dir", help="a run or study directory")
     suggest.add_argument("--out", default=None, help="also write it to this CSV file (the columns of ask --out)")
-    render = sub.add_parser("render", help="picture or video of the best rollout of a feeding run")
-    render.add_argument("run_dir")
+    render = sub.add_parser("render", formatter_class=fmt, help="picture or video of the best rollout of a feeding run",
+                            epilog=example("torchlatent render runs/feeding --out best.png"))
+    render.add_argument("run_dir", help="a finished feeding run")
     render.add_argument("--out", default=None, help="a .png or .mp4 file (default RUN_DIR/best.mp4)")
     add_study_parsers(sub)
-    plot = sub.add_parser("plot", help="redraw the figures of a finished run")
-    plot.add_argument("run_dir")
-    demos = sub.add_parser("demos", help="generate feeding demonstrations the way the shipped set was made")
+    plot = sub.add_parser("plot", formatter_class=fmt,
+                          help="redraw the figures of a finished run; for a study: summary.json and its learning curve",
+                          epilog=example("torchlatent plot runs/feeding\ntorchlatent plot runs/robot"))
+    plot.add_argument("run_dir", help="a finished run or a study (writes RUN_DIR/plots, and summary.json of a study)")
+    demos = sub.add_parser("demos", formatter_class=fmt,
+                           help="generate feeding demonstrations the way the shipped set was made",
+                           epilog=example("torchlatent demos --out my_demos.npz --n 50 --seed 1"))
     demos.add_argument("--out", default="feeding_demos.npz", help="output .npz (default: ./feeding_demos.npz)")
-    demos.add_argument("--n", type=int, default=50)
-    demos.add_argument("--seed", type=int, default=0)
+    demos.add_argument("--n", type=int, default=50, help="demonstrations to generate (default 50)")
+    demos.add_argument("--seed", type=int, default=0, help="seed of the demonstrations' noise (default 0)")
     parser.commands = list(sub.choices)
     return parser
 
@@ -57,13 +78,21 @@ DESCRIPTION = ("The torchlatent command: run, resume, sweep and plot experiments
                "(study / ask / tell / status / trials / best); regenerate demos.")
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
+class _Version(argparse.Action):
+    """``--version``, looked up only when asked for (the package metadata costs ~10 ms a start)."""
 
-    try:
-        return version("torchlatent")
-    except PackageNotFoundError:
-        return "unknown"
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            found = version("torchlatent")
+        except PackageNotFoundError:
+            found = "unknown"
+        print(f"torchlatent {found}")
+        parser.exit()
 
 
 def _did_you_mean(parser: argparse.ArgumentParser, argv: list[str]) -> None:
@@ -113,11 +142,12 @@ def _configure_logging(args) -> None:
 
 def _dispatch(args) -> int:
     if args.command in ("run", "sweep"):
-        from torchlatent.cli.config import load_config
+        from torchlatent.cli.config import load_config, warn_unselected_options
     if args.command == "run":
         from torchlatent.cli.runner import run_experiment
 
         config = load_config(args.config, args.overrides)
+        warn_unselected_options(args.overrides, config)
         progress = not (args.quiet or args.log_quiet)
         summary = run_experiment(config, resume=args.resume, overwrite=args.overwrite, progress=progress)
         print(json.dumps(summary, indent=2))

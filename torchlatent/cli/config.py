@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import difflib
 import importlib
+import logging
 import math
 import re
 from pathlib import Path
@@ -20,6 +21,8 @@ from pathlib import Path
 import yaml
 
 from torchlatent.methods import config_section, registry, warm_start_methods
+
+logger = logging.getLogger(__name__)
 
 DEFAULTS: dict = {
     "plugins": [],  # modules imported before the config is checked: the methods they register become choices
@@ -153,6 +156,16 @@ def load_config(path=None, overrides: list[str] | tuple[str, ...] = (), sections
         set_key(config, key, value, tree)
     validate(config)
     return config
+
+
+def warn_unselected_options(overrides, config: dict) -> None:
+    """Log a warning for each ``key=value`` override of an option of a method other than
+    ``method.name`` (``method.name=reps method.mi_gplvm.kappa=2``): one run would ignore it."""
+    selected = config_section(config["method"]["name"])
+    for item in overrides:
+        parts = item.partition("=")[0].split(".")
+        if len(parts) == 3 and parts[0] == "method" and parts[1] != selected:
+            logger.warning("override %s is ignored: method.name is %r", item, config["method"]["name"])
 
 
 def import_plugins(modules) -> None:

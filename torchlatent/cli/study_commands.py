@@ -12,7 +12,8 @@ STUDY_COMMANDS = ("study", "ask", "tell", "status", "trials", "best")
 VALUE_OPTIONS = ("--reward", "--executed", "--info", "--fail", "--out", "--n", "--format", "--budget")
 
 
-def _example(text: str) -> str:
+def example(text: str) -> str:
+    """An argparse epilog of example command lines."""
     return "example:\n  " + "\n  ".join(text.strip().splitlines())
 
 
@@ -30,7 +31,7 @@ def add_parsers(sub) -> None:
         "study", formatter_class=raw, help="create a study whose trials your own code executes, or extend one",
         description="Create a study from a YAML config (then ask / tell), or, given a study's directory and "
                     "--budget, raise its budget.",
-        epilog=_example("torchlatent study my.yaml task.name=external task.demos=demos.csv "
+        epilog=example("torchlatent study my.yaml task.name=external task.demos=demos.csv "
                         "task.demo_rewards=r.npy output.dir=runs/robot\ntorchlatent study runs/robot --budget 60"))
     study.add_argument("config", help="YAML config file, or the directory of an existing study (with --budget)")
     study.add_argument("overrides", nargs="*", help="dotted key=value overrides, e.g. seed=3 method.name=reps")
@@ -42,7 +43,7 @@ def add_parsers(sub) -> None:
         description="Print the next trial(s): pending trials first (a client that crashed re-asks and gets the "
                     "same motion), then new ones. --new: only new trials, for one of several workers that each "
                     "execute their own; the pending trials are passed to the acquisition so the new ones differ.",
-        epilog=_example("torchlatent ask runs/robot --out next.csv\ntorchlatent ask runs/robot --new --out mine.csv"))
+        epilog=example("torchlatent ask runs/robot --out next.csv\ntorchlatent ask runs/robot --new --out mine.csv"))
     ask.add_argument("run_dir", help="the study's directory")
     ask.add_argument("--n", type=int, default=1, help="trials to ask for (default 1)")
     ask.add_argument("--new", action="store_true", help="only new trials, never a pending one (several workers)")
@@ -55,7 +56,7 @@ def add_parsers(sub) -> None:
                     "--fail that it could not be executed (the method is told the worst reward so far; "
                     "history.csv gets an empty reward and state 'failed'). Exit code 2 and nothing "
                     "recorded when anything is wrong.",
-        epilog=_example("torchlatent tell runs/robot 3 -1.23e-05 --executed executed.csv\n"
+        epilog=example("torchlatent tell runs/robot 3 -1.23e-05 --executed executed.csv\n"
                         "torchlatent tell runs/robot 3 --reward -0.004\n"
                         "torchlatent tell runs/robot 4 --fail \"joint limit\""))
     tell.add_argument("run_dir", help="the study's directory")
@@ -70,12 +71,12 @@ def add_parsers(sub) -> None:
     status = sub.add_parser("status", formatter_class=raw, help="trials, best and pending trials of a study",
                             description="Finished (and failed) trials, the best one, the pending ones; "
                                         "--json: the study's summary (as summary.json).",
-                            epilog=_example("torchlatent status runs/robot --json"))
+                            epilog=example("torchlatent status runs/robot --json"))
     status.add_argument("run_dir", help="the study's directory")
     status.add_argument("--json", action="store_true", help="print the summary as JSON")
     trials = sub.add_parser("trials", formatter_class=raw, help="every trial of a study as a table, CSV or JSON",
                             description="Finished trials in the order they finished, then pending ones.",
-                            epilog=_example("torchlatent trials runs/robot --format csv > trials.csv"))
+                            epilog=example("torchlatent trials runs/robot --format csv > trials.csv"))
     trials.add_argument("run_dir", help="the study's directory")
     trials.add_argument("--format", choices=("table", "csv", "json"), default="table", help="default: table")
     best = sub.add_parser("best", formatter_class=raw, help="the best trial of a study: number and reward; "
@@ -83,7 +84,7 @@ def add_parsers(sub) -> None:
                           description="Print the best trial's number and reward; --out FILE.json writes trial, "
                                       "phase, reward, info, weights, trajectory and executed trajectory; "
                                       "--out FILE.csv the trajectory alone.",
-                          epilog=_example("torchlatent best runs/robot --out best.json"))
+                          epilog=example("torchlatent best runs/robot --out best.json"))
     best.add_argument("run_dir", help="the study's directory")
     best.add_argument("--out", default=None, help="a .json or .csv file")
 
@@ -137,11 +138,12 @@ def _study(args) -> int:
         print(f"study in {path}: budget {args.budget} search trials ({study.budget} trials in all, "
               f"{done} asked)")
         return 0
-    from torchlatent.cli.config import load_config
+    from torchlatent.cli.config import load_config, warn_unselected_options
     from torchlatent.cli.runner import create_study
 
     overrides = list(args.overrides) + ([] if args.budget is None else [f"budget={args.budget}"])
     config = load_config(args.config, overrides)
+    warn_unselected_options(overrides, config)
     study = create_study(config)
     print(f"study in {config['output']['dir']}: {study.spec['method']}, {len(study.data)} demos, "
           f"budget {config['budget']} search trials ({study.budget} in all); "

@@ -14,11 +14,20 @@ from torchlatent.study.export import best_so_far  # noqa: E402
 
 
 def plot_study(study, folder: Path) -> list[Path]:
-    """``learning_curve.png`` in ``folder``: best reward so far against executions (seed and
-    search trials alike, failed ones included), one panel more per goal metric (lower is better,
-    the goal's threshold drawn and named). Returns the files written."""
+    """``learning_curve.png`` (:func:`study_figure`) in ``folder``; returns the files written."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    fig = study_figure(study)
+    path = folder / "learning_curve.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+def study_figure(study):
+    """Best reward so far against executions (seed and search trials alike, failed ones
+    included), one panel more per goal metric (lower is better, the goal's threshold drawn and
+    named after the goal and the metric)."""
     goals = study.spec["goals"]
     metrics = list(dict.fromkeys(metric for metric, _ in goals.values()))
     fig, axes = plt.subplots(1 + len(metrics), 1, figsize=(7, 3 + 2.5 * len(metrics)), squeeze=False)
@@ -49,7 +58,4 @@ def plot_study(study, folder: Path) -> list[Path]:
     axes[-1, 0].set_xlabel("executions (seed + search trials)")
     axes[0, 0].set_title(f"{study.spec['labels']['method']}, seed {study.spec['seed']}")
     fig.tight_layout()
-    path = folder / "learning_curve.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return [path]
+    return fig

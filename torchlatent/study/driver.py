@@ -94,7 +94,8 @@ def optimize(task: Task, demos, method: str = "mi-gplvm", budget: int = 40, n_se
         study = _open_study(task, demos, method, n_seed, seed, run, n_basis, total, demo_rewards, label,
                             overwrite, options, warm_start, via_point_hint)
         history = history_of(study)
-        bar = tqdm(total=total, initial=study.n_finished, disable=not progress, desc="rollouts")
+        done = study.n_finished >= total  # a finished run reloaded: no second bar
+        bar = tqdm(total=total, initial=study.n_finished, disable=not progress or done, desc="rollouts")
         try:
             with study.run.lock() if study.run is not None else _nothing():
                 while study.n_finished < total:
