@@ -273,3 +273,16 @@ def test_study_figure_is_over_executions_with_named_goals(tmp_path):
                                                                                                   0.008, 0.008]
     assert [t.get_text() for t in metric_ax.texts] == ["1cm: distance_m < 0.01"]
     assert metric_ax.get_xlabel() == "executions (seed + search trials)"
+
+
+def test_a_history_csv_of_an_earlier_version_keeps_its_columns(study_dir, capsys):
+    path = study_dir / "history.csv"
+    lines = path.read_text().splitlines()
+    assert lines[0].endswith(",error,state")
+    path.write_text("\n".join(line.rsplit(",", 1)[0] for line in lines) + "\n")  # no state column
+    for command in (["-0.02"], ["--fail", "e-stop"]):
+        number = ask(study_dir, capsys)[0]
+        assert main(["tell", str(study_dir), number, *command]) == 0
+    rows = list(csv.reader(path.open()))
+    assert {len(row) for row in rows} == {len(rows[0])} and rows[0][-1] == "error"
+    assert rows[-1][4] != "" and rows[-1][-1] == "e-stop"  # the old way: the worst reward written

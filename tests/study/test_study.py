@@ -148,7 +148,7 @@ def test_external_study_from_files(tmp_path, reach, capsys):
     assert [line.split()[:2] for line in lines] == [["0", "seed"], ["1", "seed"]]
     assert (tmp_path / "t_0.csv").is_file() and (tmp_path / "t_1.csv").is_file()
     header = (tmp_path / "ext" / "history.csv").read_text().splitlines()[0]
-    assert header == "method,seed,rollout,phase,reward,wall_time_s,error"  # no task metrics
+    assert header == "method,seed,rollout,phase,reward,wall_time_s,error,state"  # no task metrics
     assert main(["run", FEEDING, "task.name=external", f"task.demos={tmp_path / 'demos.npy'}",
                  f"task.demo_rewards={tmp_path / 'rewards.npy'}", f"output.dir={tmp_path / 'x'}"]) == 2
 
