@@ -115,18 +115,18 @@ def main(argv: list[str] | None = None) -> int:
         sys.path.append(os.getcwd())
     try:
         return _dispatch(args)
-    except (ValueError, OSError, RuntimeError) as err:
-        print(f"torchlatent: error: {' '.join(str(err).split())}", file=sys.stderr)  # one line
-        return 2
     except KeyboardInterrupt:
         print("torchlatent: interrupted; every finished rollout is on disk (continue with --resume)", file=sys.stderr)
         return 130
     except Exception as err:
-        stop = sys.modules.get("torchlatent.tasks.base")  # imported by any command that can stop a run
-        if stop is None or not isinstance(err, stop.StopRun):
-            raise
-        print(f"torchlatent: stopped: {err}", file=sys.stderr)
-        return 1
+        tasks = sys.modules.get("torchlatent.tasks.base")  # imported by every command that can stop a run
+        if tasks is not None and isinstance(err, tasks.StopRun):
+            print(f"torchlatent: stopped: {err}", file=sys.stderr)
+            return 1
+        if isinstance(err, (ValueError, OSError, RuntimeError)):
+            print(f"torchlatent: error: {' '.join(str(err).split())}", file=sys.stderr)  # one line
+            return 2
+        raise
 
 
 def _configure_logging(args) -> None:
