@@ -46,7 +46,8 @@ def main() -> None:
         demos, rewards = write_demos(folder)
         options = ["method.mi_gplvm.latent_dim=2"] if args.method == "mi-gplvm" else []
         timed(["study", str(CONFIG), "task.name=external", f"task.demos={demos}", f"task.demo_rewards={rewards}",
-               "output.dir=robot", f"method.name={args.method}", "method.n_seed=3", "method.n_basis=5",
+               "task.n_demos=0", "output.dir=robot", f"method.name={args.method}", "method.n_seed=3",
+               "method.n_basis=5",
                f"budget={args.repeats + 2}", *options], folder, env)
         # seed trials first (no surrogate), then search trials (the surrogate is fitted in ask)
         for k in range(3 + args.repeats):

@@ -18,10 +18,11 @@ NAMES = [f"panda_joint{j}" for j in range(1, 4)]
 def write_demos(folder, n=20, steps=30, duration=2.5):
     """``n`` timed CSV demos (one table) with the user's joint names, and their rewards (.npy)."""
     rng = np.random.default_rng(0)
-    rows = []
+    rows, offsets = [], []
     for d in range(n):
         t = np.linspace(0.0, duration, steps)
         offset = rng.normal(0.0, 0.05, 3)
+        offsets.append(offset)
         for tk in t:
             s = tk / duration
             rows.append([d, repr(float(tk)), *(repr(float(np.sin(s * (j + 1)) + offset[j])) for j in range(3))])
@@ -31,7 +32,7 @@ def write_demos(folder, n=20, steps=30, duration=2.5):
         writer.writerow(["demo", "time", *NAMES])
         writer.writerows(rows)
     rewards = folder / "rewards.npy"
-    np.save(rewards, -rng.uniform(0.01, 0.1, n))
+    np.save(rewards, -0.01 - 10.0 * np.array(offsets) ** 2 @ np.ones(3))  # the closer to the mean, the better
     return demos, rewards
 
 
