@@ -44,7 +44,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
         demos, rewards = write_demos(folder)
-        options = ["method.mi_gplvm.latent_dim=2"] if args.method == "mi-gplvm" else []
+        # weighting none: the synthetic demos carry little MI; the latency is what is measured
+        options = (["method.mi_gplvm.latent_dim=2", "method.mi_gplvm.weighting=none"] if args.method == "mi-gplvm"
+                   else [])
         timed(["study", str(CONFIG), "task.name=external", f"task.demos={demos}", f"task.demo_rewards={rewards}",
                "task.n_demos=0", "output.dir=robot", f"method.name={args.method}", "method.n_seed=3",
                "method.n_basis=5",

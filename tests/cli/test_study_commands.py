@@ -246,13 +246,14 @@ def test_an_option_of_an_unselected_method_is_warned_about(caplog):
         assert warned == ("kappa" in overrides[1]) and (warned or caplog.text == "")
 
 
-def test_verbose_and_quiet_set_the_torchlatent_logger(study_dir):
+def test_verbose_and_quiet_set_the_torchlatent_logger(study_dir, caplog):
     import logging
 
     assert main(["--quiet", "status", str(study_dir)]) == 0
     assert logging.getLogger("torchlatent").level == logging.WARNING
     assert main(["-v", "status", str(study_dir)]) == 0
     assert logging.getLogger("torchlatent").level == logging.DEBUG
+    assert "status took" in caplog.text
     assert main(["status", str(study_dir)]) == 0
     assert logging.getLogger("torchlatent").level == logging.INFO
 

@@ -5,8 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
+import time
 from pathlib import Path
+
+logger = logging.getLogger(__name__)
 
 STUDY_COMMANDS = ("study", "ask", "tell", "status", "trials", "best")
 VALUE_OPTIONS = ("--reward", "--executed", "--info", "--fail", "--out", "--n", "--format", "--budget")
@@ -116,8 +120,12 @@ def _is_float(word: str) -> bool:
 
 
 def dispatch(args) -> int:
-    """Run the study subcommand ``args.command``; returns the exit code."""
-    return globals()[f"_{args.command}"](args)
+    """Run the study subcommand ``args.command``; returns the exit code (its time is logged at DEBUG)."""
+    start = time.perf_counter()
+    try:
+        return globals()[f"_{args.command}"](args)
+    finally:
+        logger.debug("%s took %.3f s after start-up", args.command, time.perf_counter() - start)
 
 
 def _study(args) -> int:
