@@ -43,10 +43,8 @@ def main() -> None:
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as folder:
         folder = Path(folder)
-        demos, rewards = write_demos(folder)
-        # weighting none: the synthetic demos carry little MI; the latency is what is measured
-        options = (["method.mi_gplvm.latent_dim=2", "method.mi_gplvm.weighting=none"] if args.method == "mi-gplvm"
-                   else [])
+        demos, rewards = write_demos(folder, n=50)  # 50 timed CSV demos, 3 DoF
+        options = ["method.mi_gplvm.latent_dim=2"] if args.method == "mi-gplvm" else []
         timed(["study", str(CONFIG), "task.name=external", f"task.demos={demos}", f"task.demo_rewards={rewards}",
                "task.n_demos=0", "output.dir=robot", f"method.name={args.method}", "method.n_seed=3",
                "method.n_basis=5",
