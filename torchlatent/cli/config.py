@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import difflib
 import importlib
+import logging
 import math
 import re
 from pathlib import Path
@@ -20,6 +21,8 @@ from pathlib import Path
 import yaml
 
 from torchlatent.methods import config_section, registry, warm_start_methods
+
+logger = logging.getLogger(__name__)
 
 DEFAULTS: dict = {
     "plugins": [],  # modules imported before the config is checked: the methods they register become choices
@@ -32,7 +35,7 @@ DEFAULTS: dict = {
         "robot": "wam",  # feeding: wam | panda | path/to/scene.xml (an MJCF feeding scene with your arm)
         "ee": "",  # feeding with a scene file: its ee site or body (default "ee")
         "keep_level": 0.0,  # feeding: largest tilt of the spoon from the vertical, rad (0: not constrained)
-        "n_demos": 50,
+        "n_demos": 0,  # demos used, the first of the file; 0: all of the file (generated: 50)
         "demos": "default",  # default (shipped file) | generate | a .npy/.npz/.csv file or a CSV directory
         "demo_seed": 0,
         "target": "",  # custom: "module:Class" of the task
@@ -160,6 +163,16 @@ def load_config(path=None, overrides: list[str] | tuple[str, ...] = (), sections
     return config
 
 
+def warn_unselected_options(overrides, config: dict) -> None:
+    """Log a warning for each ``key=value`` override of an option of a method other than
+    ``method.name`` (``method.name=reps method.mi_gplvm.kappa=2``): one run would ignore it."""
+    selected = config_section(config["method"]["name"])
+    for item in overrides:
+        parts = item.partition("=")[0].split(".")
+        if len(parts) == 3 and parts[0] == "method" and parts[1] != selected:
+            logger.warning("override %s is ignored: method.name is %r", item, config["method"]["name"])
+
+
 def import_plugins(modules) -> None:
     """Import the ``plugins`` modules (importable names, e.g. a module next to the config)."""
     if not isinstance(modules, list) or not all(isinstance(m, str) and m for m in modules):
@@ -283,9 +296,11 @@ def validate(config: dict) -> None:
     bowl = config["task"]["bowl"]
     if len(bowl) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in bowl):
         raise ConfigError(f"config key 'task.bowl' must be [x, y, z] in metres, got {bowl!r}")
-    for key in ("budget", "task.n_demos", "task.workers", "method.n_basis", "method.n_seed", "method.batch_size"):
+    for key in ("budget", "task.workers", "method.n_basis", "method.n_seed", "method.batch_size"):
         if get_key(config, key) < 1:
             raise ConfigError(f"config key {key!r} must be >= 1, got {get_key(config, key)}")
+    if config["task"]["n_demos"] < 0:
+        raise ConfigError(f"config key 'task.n_demos' must be >= 0 (0: all), got {config['task']['n_demos']}")
     for name, cls in methods.items():  # options that do not go together (each was checked as it was set)
         section = config_section(name)
         try:

@@ -77,6 +77,12 @@ class InMemoryStorage:
     def repair(self, trials: list) -> None:
         """Nothing derived to rebuild."""
 
+    def read_spec(self) -> None:
+        """No spec but the live study's."""
+
+    def write_spec(self, spec: dict) -> None:
+        """The live study's spec is the only one."""
+
 
 class RunDirectoryStorage:
     """A study in a :class:`RunDirectory`: study.json, demos.npz, rollouts.jsonl (the trials,
@@ -218,10 +224,18 @@ class RunDirectoryStorage:
         if text != wanted:
             self.run.write_atomic(path, wanted.encode())
 
+    def read_spec(self) -> dict:
+        """study.json as it is on disk now (another process may have extended the budget)."""
+        return self.run.read_json(self.run.study)
+
+    def write_spec(self, spec: dict) -> None:
+        """Replace study.json atomically."""
+        self.run.write_atomic(self.run.study, json.dumps(spec, indent=1).encode())
+
     def _row(self, trial) -> list:
         metrics = {name: trial.info.get(name) for name in self.csv.metric_names}
         error = trial.info.get("error", "") if trial.state == "failed" else ""
-        return self.csv.row(trial.number, trial.phase, trial.reward, metrics, trial.wall_time, error)
+        return self.csv.row(trial.number, trial.phase, trial.reward, metrics, trial.wall_time, error, trial.state)
 
 
 def open_storage(directory) -> InMemoryStorage | RunDirectoryStorage:

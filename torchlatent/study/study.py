@@ -70,6 +70,11 @@ class Trial:
     wall_time: float | None = None
     context: torch.Tensor | None = None
 
+    def __repr__(self) -> str:  # the tensors by shape: a (100, 7) trajectory is not printed
+        reward = "" if self.reward is None else f", reward={self.reward!r}"
+        return (f"Trial(number={self.number}, phase={self.phase!r}, state={self.state!r}{reward}, "
+                f"trajectory=<{tuple(self.trajectory.shape)}>, weights=<{tuple(self.weights.shape)}>)")
+
 
 class Study:
     """The ask/tell loop of one method on one set of demonstrations; see the module docstring.
@@ -332,6 +337,51 @@ class Study:
         if repair:
             self.storage.repair(self.trials)
         self._stale = False
+
+    # ------------------------------------------------------------------ several workers, longer studies
+    def ask_new(self, n: int | None = None) -> Trial | list[Trial]:
+        """New trials only (``n=None``: one), for a worker that wants its own motion while others
+        execute theirs: the pending trials are not handed out again but passed to the acquisition
+        as pending points, so the new ones keep away from them. (``ask`` re-asks pending trials
+        first, the safe choice after a crash.)
+
+        Raises:
+            ValueError: the budget leaves fewer than ``n`` new trials (none is then asked).
+        """
+        count = 1 if n is None else check_positive_int(n, "n")
+        with self._session():
+            budget = self.spec["budget"]
+            left = None if budget is None else budget - self.method.n_proposed
+            if left is not None and left < count:
+                raise ValueError(f"the study's budget of {budget} trials leaves {left} new trials, not {count} "
+                                 "(extend it with Study.extend or torchlatent study RUN --budget N)")
+            self._stale = True
+            trials = [self._trial(p) for p in self.method.ask(count)]
+            self.storage.save_state(self._state)
+            self._stale = False
+        return trials[0] if n is None else trials
+
+    def extend(self, n: int) -> int:
+        """Add ``n`` trials to the budget (study.json replaced atomically); returns the new budget.
+        Other processes' live ``Study`` objects see it once they load the study again.
+
+        Raises:
+            ValueError: ``n`` not a positive int; a study without a budget (it has no end).
+        """
+        n = check_positive_int(n, "n")
+        with self._session():
+            spec = self.storage.read_spec() or self.spec
+            if spec["budget"] is None:
+                raise ValueError("the study has no budget to extend (budget=None: it has no end)")
+            spec = {**spec, "budget": spec["budget"] + n}
+            self.storage.write_spec(spec)
+            self.spec = spec
+        return spec["budget"]
+
+    def __repr__(self) -> str:
+        where = "in memory" if self.storage.path is None else str(self.storage.path)
+        return (f"Study({where}, method={self.spec['method']!r}, finished={self.n_finished}, "
+                f"pending={len(self.method.pending)}, budget={self.budget})")
 
 
 SPEC_KEYS = ("method", "options", "seed", "n_seed", "n_basis", "budget", "metric_names", "goals", "labels",
