@@ -24,7 +24,7 @@ DEFAULTS: dict = {
     "seed": 0,
     "budget": 40,
     "task": {
-        "name": "feeding",  # feeding | point-reach | custom | external (study driven from outside)
+        "name": "feeding",  # feeding | point-reach | via-point | custom | external (study driven from outside)
         "bowl": [0.55, 0.05, 0.02],
         "space": "cartesian",  # feeding: cartesian (r = 3 ee positions) | joint (r = 7 joint angles)
         "robot": "wam",  # feeding: wam | panda | path/to/scene.xml (an MJCF feeding scene with your arm)
@@ -33,7 +33,7 @@ DEFAULTS: dict = {
         "demos": "default",  # default (shipped file) | generate | a .npy/.npz/.csv file or a CSV directory
         "demo_seed": 0,
         "target": "",  # custom: "module:Class" of the task
-        "options": {},  # custom: keyword arguments of that class (free-form)
+        "options": {},  # custom, via-point: keyword arguments of the task class (free-form)
         "demo_rewards": "",  # external: .npy or one-column CSV of the demos' rewards
         "reward": "",  # external: "module:function" computing a demo's reward instead
         "on_failure": "penalise",  # a rollout that raises: penalise (record and go on) | stop
@@ -79,7 +79,7 @@ DEFAULTS: dict = {
 FREE_FORM = ("task.options", "sweep.variants")
 
 CHOICES = {
-    "task.name": ("feeding", "point-reach", "custom", "external"),
+    "task.name": ("feeding", "point-reach", "via-point", "custom", "external"),
     "task.space": ("cartesian", "joint"),
     "task.on_failure": ("penalise", "stop"),
     "method.name": METHODS,

@@ -21,13 +21,14 @@ from ..records import is_finite_number, read_history_csv, summarise
 from ..run_directory import RunDirectory, RunDirectoryError
 from ..study import Study
 from ..task import goals_of, metric_names, metrics_of
-from ..tasks import FeedingTask, PointReachTask
+from ..tasks import FeedingTask, PointReachTask, ViaPointTask
 from .config import ConfigError, load_config
 
 
 def make_task(config: dict):
     """The task of ``task.name``: feeding (on ``task.robot``) and point-reach use ``task.bowl`` as
-    their target; a custom task is ``task.target`` ("module:Class") built with ``task.options``;
+    their target; via-point is :class:`ViaPointTask` of ``task.options`` against the
+    ``task.n_demos`` demos of seed ``task.demo_seed``; a custom task is ``task.target`` ("module:Class") built with ``task.options``;
     an external task has no task object (None): the user's code executes the trials."""
     task_cfg = config["task"]
     if task_cfg["name"] == "feeding":
@@ -35,6 +36,11 @@ def make_task(config: dict):
                            robot=task_cfg["robot"], ee=task_cfg["ee"] or None)
     if task_cfg["name"] == "point-reach":
         return PointReachTask(target=task_cfg["bowl"], seed=task_cfg["demo_seed"])
+    if task_cfg["name"] == "via-point":
+        try:
+            return ViaPointTask(**task_cfg["options"], n_demos=task_cfg["n_demos"], demo_seed=task_cfg["demo_seed"])
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"config key 'task.options' does not fit ViaPointTask: {err}") from None
     if task_cfg["name"] == "external":
         return None
     cls = import_object(task_cfg["target"], "config key 'task.target'")

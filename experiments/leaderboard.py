@@ -1,0 +1,228 @@
+"""The leaderboard: every registered method on every problem of experiments/configs/leaderboard.yaml.
+
+    python experiments/leaderboard.py run [--config C] [--problems V1,V2,V3,R] [--methods bo-full,reps]
+    python experiments/leaderboard.py report [runs/leaderboard] [--out experiments/results/leaderboard]
+
+``run``: the config's sweep (one variant per problem, runs/leaderboard/<problem>/<method>/seed<k>),
+restricted to the problems and methods given (default: all, in the config's order), through the
+sweep machinery (finished runs skipped, interrupted ones resumed); problem ``new-bowl`` runs
+experiments/contextual.py's jobs with the config's ``contextual`` section into
+runs/leaderboard/new-bowl.
+
+``report``: one Markdown table: per problem, each method's median figures over its finished runs
+(a run that never reached a goal counts as infinitely many executions), the best method by the
+problem's headline figure and by how much it beats the runner-up. Headline figures:
+  via-point (V*)  median closest distance to the via-point after all 30 executions (mm; lower)
+  reach (R)       runs within 1 mm in the 60 executions (higher), then the median best (mm)
+  feeding (E*)    median executions to 3 mm (lower), then the median best after 100 (mm)
+  new-bowl        median executions to 3 mm of the warm-started runs (lower)
+Writes <out>.md and <out>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import importlib.util
+import json
+import math
+import statistics
+from pathlib import Path
+
+from torchlatent.experiments.config import load_config
+from torchlatent.experiments.curves import collect
+from torchlatent.experiments.sweep import run_sweep
+from torchlatent.records import read_history_csv
+
+HERE = Path(__file__).resolve().parent
+CONFIG = HERE / "configs" / "leaderboard.yaml"
+
+
+def kind_of(problem: str) -> str:
+    return {"V": "via-point", "R": "reach", "E": "feeding"}.get(problem[0], "new-bowl")
+
+
+def distances(run: Path) -> list[float]:
+    """Distance (m) after each execution (seed + search) of a run, in order."""
+    return [r["distance_m"] for r in read_history_csv(run / "history.csv") if r["phase"] != "demo"]
+
+
+def first_below(values: list[float], threshold: float) -> float:
+    """1-based execution at which the best so far first gets below ``threshold`` (inf: never)."""
+    best = math.inf
+    for i, v in enumerate(values, 1):
+        best = min(best, v)
+        if best < threshold:
+            return i
+    return math.inf
+
+
+def _median(values) -> float:
+    return statistics.median(values) if values else math.nan
+
+
+def figures(kind: str, runs: list[Path]) -> dict:
+    """The problem kind's figures over finished runs (medians; counts of runs)."""
+    ds = [distances(r) for r in runs]
+    n = min(len(d) for d in ds)
+    row = {"runs": len(runs), "executions": n, "best_mm": 1000 * _median([min(d) for d in ds])}
+    if kind == "via-point":
+        row["le_0.2mm"] = sum(min(d) <= 2e-4 for d in ds)
+        row["to_1mm"] = _median([first_below(d, 1e-3) for d in ds])
+    elif kind == "reach":
+        row["within_1mm"] = sum(min(d) < 1e-3 for d in ds)
+        row["to_1mm"] = _median([first_below(d, 1e-3) for d in ds])
+    else:
+        row["to_1cm"] = _median([first_below(d, 0.01) for d in ds])
+        row["to_3mm"] = _median([first_below(d, 0.003) for d in ds])
+        row["best_50_mm"] = 1000 * _median([min(d[:50]) for d in ds])
+    return row
+
+
+def headline(kind: str, row: dict) -> tuple:
+    """Sort key of a row: smaller is better."""
+    if kind == "via-point":
+        return (row["best_mm"],)
+    if kind == "reach":
+        return (-row["within_1mm"], row["best_mm"])
+    if kind == "new-bowl":
+        return (row["warm_to_3mm"], row["warm_to_1cm"])
+    return (row["to_3mm"], row["best_mm"])
+
+
+def margin(kind: str, best: dict, second: dict) -> str:
+    """How much the best row beats the runner-up, in the headline figure."""
+    if kind == "via-point":
+        return f"{second['best_mm'] / best['best_mm']:.2f}x closer ({best['best_mm']:.3f} vs {second['best_mm']:.3f} mm)"
+    if kind == "reach":
+        return (f"{best['within_1mm']} vs {second['within_1mm']} runs within 1 mm; median best "
+                f"{best['best_mm']:.2f} vs {second['best_mm']:.2f} mm")
+    key = "warm_to_3mm" if kind == "new-bowl" else "to_3mm"
+    a, b = best[key], second[key]
+    ratio = "" if math.isinf(a) else ("(runner-up never)" if math.isinf(b) else f"{b / a:.2f}x fewer")
+    return f"{a:g} vs {b:g} executions to 3 mm {ratio}".strip()
+
+
+def new_bowl_rows(root: Path) -> dict[str, dict]:
+    """Per method: median executions to 1 cm / 3 mm of the new-bowl runs, scratch and warm."""
+    rows = {}
+    base = root / "new-bowl" / "new"
+    for method_dir in sorted(p for p in base.glob("*") if p.is_dir()) if base.is_dir() else []:
+        if method_dir.name in ("scratch", "warm", "warm+hint"):
+            method, variants = "mi-gplvm", base
+        else:
+            method, variants = method_dir.name, method_dir
+        if method in rows:
+            continue
+        row = {}
+        for variant in ("scratch", "warm"):
+            results = [json.loads(f.read_text()) for f in sorted((variants / variant).glob("seed*/result.json"))]
+            inf = lambda v: math.inf if v is None else v
+            row[f"{variant}_runs"] = len(results)
+            row[f"{variant}_to_1cm"] = _median([inf(r["to_1cm"]) for r in results])
+            row[f"{variant}_to_3mm"] = _median([inf(r["to_3mm"]) for r in results])
+        if row["warm_runs"]:
+            rows[method] = row
+    return rows
+
+
+def report(root: Path) -> tuple[str, dict]:
+    """The Markdown table and its data."""
+    data, lines = {}, []
+    problems = sorted((p for p in root.iterdir() if p.is_dir() and p.name != "new-bowl"),
+                      key=lambda p: ("VREn".index(p.name[0]) if p.name[0] in "VREn" else 9, p.name))
+    for problem in problems:
+        try:
+            groups = collect(problem)
+        except ValueError:
+            continue
+        kind = kind_of(problem.name)
+        data[problem.name] = {"kind": kind, "methods": {m: figures(kind, runs) for m, runs in groups.items()}}
+    new = new_bowl_rows(root) if (root / "new-bowl").is_dir() else {}
+    if new:
+        data["new-bowl"] = {"kind": "new-bowl", "methods": new}
+    for name, entry in data.items():
+        kind, rows = entry["kind"], entry["methods"]
+        ranked = sorted(rows, key=lambda m: headline(kind, rows[m]))
+        entry["best"] = ranked[0]
+        entry["margin"] = margin(kind, rows[ranked[0]], rows[ranked[1]]) if len(ranked) > 1 else "only method run"
+        lines += [f"### {name} ({kind})", ""]
+        if kind == "via-point":
+            lines += ["| method | runs | median best after 30 (mm) | runs <= 0.2 mm | median executions to 1 mm |",
+                      "|---|---|---|---|---|"]
+            lines += [f"| {m} | {r['runs']} | {r['best_mm']:.3f} | {r['le_0.2mm']}/{r['runs']} | {r['to_1mm']:g} |"
+                      for m, r in rows.items()]
+        elif kind == "reach":
+            lines += ["| method | runs | runs within 1 mm in 60 | median best after 60 (mm) | median executions to 1 mm |",
+                      "|---|---|---|---|---|"]
+            lines += [f"| {m} | {r['runs']} | {r['within_1mm']}/{r['runs']} | {r['best_mm']:.2f} | {r['to_1mm']:g} |"
+                      for m, r in rows.items()]
+        elif kind == "feeding":
+            lines += ["| method | runs | median executions to 1 cm | to 3 mm | median best after 50 (mm) | "
+                      "median best after 100 (mm) |", "|---|---|---|---|---|---|"]
+            lines += [f"| {m} | {r['runs']} | {r['to_1cm']:g} | {r['to_3mm']:g} | {r['best_50_mm']:.2f} | "
+                      f"{r['best_mm']:.2f} |" for m, r in rows.items()]
+        else:
+            lines += ["| method | runs (scratch / warm) | scratch: executions to 1 cm / 3 mm | warm: to 1 cm / 3 mm |",
+                      "|---|---|---|---|"]
+            lines += [f"| {m} | {r['scratch_runs']} / {r['warm_runs']} | {r['scratch_to_1cm']:g} / "
+                      f"{r['scratch_to_3mm']:g} | {r['warm_to_1cm']:g} / {r['warm_to_3mm']:g} |" for m, r in rows.items()]
+        lines += ["", f"Best: **{entry['best']}**, {entry['margin']}.", ""]
+    summary = ["| problem | kind | best method | by how much |", "|---|---|---|---|"]
+    summary += [f"| {name} | {e['kind']} | {e['best']} | {e['margin']} |" for name, e in data.items()]
+    return "\n".join(summary + [""] + lines), data
+
+
+def run(config_path: Path, problems: list[str] | None, methods: list[str] | None) -> None:
+    config = load_config(config_path)
+    variants = config["sweep"]["variants"]
+    chosen = problems or [*variants, "new-bowl"]
+    unknown = [p for p in chosen if p not in variants and p != "new-bowl"]
+    if unknown:
+        raise SystemExit(f"--problems: unknown problem {unknown[0]!r}; problems: {[*variants, 'new-bowl']}")
+    sweep = copy.deepcopy(config)
+    sweep["sweep"]["variants"] = {p: variants[p] for p in chosen if p != "new-bowl"}
+    if methods:
+        bad = [m for m in methods if m not in config["sweep"]["methods"]]
+        if bad:
+            raise SystemExit(f"--methods: {bad[0]!r} is not in sweep.methods {config['sweep']['methods']}")
+        sweep["sweep"]["methods"] = [m for m in config["sweep"]["methods"] if m in methods]
+    if sweep["sweep"]["variants"]:
+        for line in run_sweep(sweep):
+            print(line, flush=True)
+    if "new-bowl" in chosen:
+        spec = importlib.util.spec_from_file_location("contextual_study", HERE / "contextual.py")
+        contextual = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(contextual)
+        new = copy.deepcopy(config)
+        new["sweep"]["variants"] = {}
+        new["output"]["dir"] = str(Path(config["output"]["dir"]) / "new-bowl")
+        if methods:
+            new["contextual"]["new_bowl_methods"] = [m for m in new["contextual"]["new_bowl_methods"] if m in methods]
+        contextual.run_all(new, Path(new["output"]["dir"]))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("run")
+    p.add_argument("--config", type=Path, default=CONFIG)
+    p.add_argument("--problems", default="")
+    p.add_argument("--methods", default="")
+    p = sub.add_parser("report")
+    p.add_argument("root", type=Path, nargs="?", default=Path("runs/leaderboard"))
+    p.add_argument("--out", type=Path, default=HERE / "results" / "leaderboard")
+    args = parser.parse_args()
+    if args.command == "run":
+        split = lambda s: [x for x in s.split(",") if x] or None
+        run(args.config, split(args.problems), split(args.methods))
+    else:
+        text, data = report(args.root)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.with_suffix(".md").write_text(text + "\n")
+        args.out.with_suffix(".json").write_text(json.dumps(data, indent=1, default=str) + "\n")
+        print(text)
+
+
+if __name__ == "__main__":
+    main()
