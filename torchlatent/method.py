@@ -224,7 +224,7 @@ def register(cls: type[Method]) -> type[Method]:
 
 def registry() -> dict[str, type[Method]]:
     """Every registered method, by name (the package's own are imported on first use)."""
-    from . import latent_methods, adaptive, baselines  # noqa: F401, I001  (registration on import; the paper's first)
+    from . import latent_methods, adaptive, hybrid, baselines  # noqa: F401, I001  (registration on import; the paper's first)
 
     return dict(_REGISTRY)
 

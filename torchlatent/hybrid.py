@@ -1,0 +1,239 @@
+"""``mi-gplvm-hybrid``: the demos' latent space as a prior over good motions, not a boundary.
+
+The run starts as ``mi-gplvm-adaptive`` (the MI-GPLVM of the demos, rank-weighted refits, UCB in
+a TuRBO trust region of the latent box, log rewards; :mod:`torchlatent.adaptive`). A **stall** is
+``stall`` consecutive told search batches whose best reward does not improve the run's best R* by
+more than 1e-3 |R*| (the trust region's success rule). At a stall the search leaves the decoded
+manifold by one of two designs (option ``design``):
+
+``handover`` (default): a local search in the full weight space around the incumbent's weights,
+the latent search ends. Search points are the weights in demo units, u = (w - mean_w) / s_w
+(s_w: the demos' per-weight standard deviations, the diagonal of the ProMP covariance), on the
+demos' box widened by ``full_margin`` of its width on each side. A GP-UCB surrogate
+(:class:`torchlatent.bo.BayesianOptimizer`) over u is fitted to *every* observation of the run
+(latent-phase rollouts enter at their executed weights), and UCB is maximised in a TuRBO trust
+region (Eriksson et al., NeurIPS 2019; :class:`torchlatent.trust_region.TrustRegion`) centred at
+the incumbent, of side ``full_length_init`` (unit-cube units of the domain) shaped by the GP's
+ARD lengthscales, halved after ``full_failure_tolerance`` failures, doubled after 3 successes,
+restarted at the incumbent (data kept) when it shrinks below L_min.
+
+``grow``: a growing subspace (BAxUS, Papenmeier, Nardi & Poloczek, NeurIPS 2022: start in a
+low-dimensional embedding and add dimensions as the search stalls, the observations carried into
+the larger space, so no dimension is paid for before it is needed). The search point is (z, r):
+the latent z and P residual coordinates along directions V (D, P) of the MI-weighted weight
+space in units of scales s (as the adaptive method's ``explore="residual"``),
+w = untransform(mu(z) + V (s * r)). P starts at 0 and grows at each stall to
+min(D, 2 P + ``grow_dims``); the directions are the demos' principal directions (scale: their
+standard deviations) followed by the coordinate axes orthogonalised against them (scale: the
+median per-weight standard deviation of the demos), so the whole weight space is reached after a
+few growths. Each growth refits the embedding and carries every observation and pending point
+into the new coordinates (:meth:`AdaptiveMIGPLVM.refit`); the trust region restarts in the new
+dimension.
+
+Warm start (``context_prior``): ``seen`` (default) sets the context kernel's length scale so that
+its LogNormal(0, 1) prior (in units of the scale) has its mode exp(-1) scale at the largest
+distance between the new context and the earlier ones: the contexts seen are one prior length
+scale apart, so bowls 2-6 cm away are related, not independent; ``task`` keeps the task's
+``context_scale`` (as ``mi-gplvm-adaptive``, whose fitted length stayed at the prior's mode).
+
+Example:
+    >>> method = HybridMIGPLVM(W, R, seed=0, n_seed=3, latent_dim=2)
+    >>> [p] = method.ask()          # p.point: (Q,) latent; after a hand-over (D,) demo units
+    >>> method.tell([p], [reward])
+    >>> method.stage                # "latent" or "full" (handover); P = method.n_residual (grow)
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from ._checks import DTYPE
+from .adaptive import AdaptiveMIGPLVM
+from .bo import BayesianOptimizer
+from .contextual import ContextualOptimizer, WarmStart
+from .method import Proposal, register
+from .trust_region import TrustRegion, lengthscales_of
+
+DESIGNS = ("handover", "grow")
+CONTEXT_PRIORS = ("seen", "task")
+STAGES = ("latent", "full")
+
+
+def seen_context_scale(contexts: torch.Tensor, context: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
+    """(C,) context scale whose LogNormal(0, 1) length-scale prior has its mode (exp(-1) scale) at
+    the largest distance d_max between ``context`` (C,) and ``contexts`` (M, C): e * d_max in every
+    coordinate; ``fallback`` (C,) if every earlier context equals the new one."""
+    d_max = float((contexts - context).norm(dim=-1).max()) if contexts.shape[0] else 0.0
+    if d_max <= 0:
+        return fallback.clone()
+    return torch.full_like(fallback, math.e * d_max)
+
+
+@register
+class HybridMIGPLVM(AdaptiveMIGPLVM):
+    """Latent UCB until it stalls, then the full weight space (``handover``) or a growing
+    residual subspace (``grow``); every observation kept.
+
+    Options (besides those of ``mi-gplvm-adaptive``, which govern the latent stage): ``design``
+    (``handover`` | ``grow``), ``stall`` (told search batches without improvement that trigger
+    the hand-over / a growth), ``full_margin``, ``full_length_init``, ``full_failure_tolerance``
+    (the full-space trust region), ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior``
+    (``seen`` | ``task``, warm start).
+    """
+
+    name = "mi-gplvm-hybrid"
+    OPTIONS = {**AdaptiveMIGPLVM.OPTIONS, "design": "handover", "stall": 5, "full_margin": 0.5,
+               "full_length_init": 0.2, "full_failure_tolerance": 4, "grow_dims": 4, "context_prior": "seen"}
+    CHOICES = {**AdaptiveMIGPLVM.CHOICES, "design": DESIGNS, "context_prior": CONTEXT_PRIORS}
+
+    def __init__(self, weights, rewards, seed: int = 0, n_seed: int = 10, **options):
+        super().__init__(weights, rewards, seed, n_seed, **options)
+        W = self.demo_weights
+        self.full_mean = W.mean(0)
+        std = W.std(0) if W.shape[0] > 1 else torch.ones(W.shape[1], dtype=DTYPE)
+        self.full_scale = std.clamp_min(1e-6 * float(std.max().clamp_min(1e-12)))
+        self.stage = "latent"
+        self.n_stall = 0  # consecutive told search batches without improvement
+        self.n_stalls = 0  # stalls so far (hand-overs or growths)
+        self.full: BayesianOptimizer | None = None
+        self.full_region: TrustRegion | None = None
+
+    @classmethod
+    def check_ranges(cls, options: dict) -> None:
+        AdaptiveMIGPLVM.check_ranges(options)
+        for key in ("stall", "full_failure_tolerance", "grow_dims"):
+            if options[key] < 1:
+                raise ValueError(f"option {key!r} must be >= 1, got {options[key]}")
+        if options["full_margin"] < 0:
+            raise ValueError(f"option 'full_margin' must be >= 0, got {options['full_margin']}")
+        if not 0.5**7 <= options["full_length_init"] <= 1.6:
+            raise ValueError(f"option 'full_length_init' must lie in [2^-7, 1.6], got {options['full_length_init']}")
+        if options["design"] == "grow" and options["explore"] != "none":
+            raise ValueError(f"option 'design' = 'grow' grows its own residual coordinates; it needs "
+                             f"explore='none', got explore={options['explore']!r}")
+
+    def warm_start(self, earlier: WarmStart) -> None:
+        """As :meth:`AdaptiveMIGPLVM.warm_start`; with ``context_prior="seen"`` the context scale
+        is :func:`seen_context_scale` of the earlier contexts."""
+        if earlier.n_rollouts and self.options["context_prior"] == "seen":
+            scale = seen_context_scale(earlier.contexts, earlier.context, earlier.context_scale)
+            earlier = WarmStart(earlier.weights, earlier.rewards, earlier.contexts, earlier.context, scale,
+                                earlier.first)
+        super().warm_start(earlier)
+
+    # ------------------------------------------------------------------ growing subspace
+    def _new_directions(self) -> None:
+        """The adaptive method's residual directions, or (``grow``) the demos' principal
+        directions completed by the orthogonalised coordinate axes, with their scales."""
+        if self.options["design"] != "grow":
+            return super()._new_directions()
+        Y = self.embedding.transform.transform(self.demo_weights)
+        D = Y.shape[1]
+        _, S, Vh = torch.linalg.svd(Y - Y.mean(0), full_matrices=False)
+        keep = S > 1e-9 * S.max().clamp_min(1e-300)
+        principal, scales = Vh[keep].T, S[keep] / max(Y.shape[0] - 1, 1) ** 0.5
+        Q, _ = torch.linalg.qr(torch.cat([principal, torch.eye(D, dtype=DTYPE)], 1))
+        complement = Q[:, principal.shape[1]:D]
+        floor = Y.std(0).median().clamp_min(1e-9) if Y.shape[0] > 1 else torch.tensor(1.0, dtype=DTYPE)
+        P = self.n_residual
+        self.directions = torch.cat([principal, complement], 1)[:, :P].contiguous()
+        self.scales = torch.cat([scales, floor.expand(D - principal.shape[1])])[:P].clamp_min(1e-9)
+
+    def _grow(self) -> None:
+        """P -> min(D, 2 P + grow_dims) residual coordinates; refit and carry everything over."""
+        D = self.demo_weights.shape[1]
+        self.n_residual = min(D, 2 * self.n_residual + self.options["grow_dims"])
+        self.refit()
+        if self.region is not None:
+            self.region = TrustRegion(self.dim, failure_tolerance=self.options["failure_tolerance"])
+
+    # ------------------------------------------------------------------ the full weight space
+    def full_points(self, W: torch.Tensor) -> torch.Tensor:
+        """Search points (M, D) of the full stage: weights W (M, D) in demo units."""
+        return (W - self.full_mean) / self.full_scale
+
+    def _hand_over(self) -> None:
+        """Start the full-space stage: domain, surrogate with every observation, trust region."""
+        U = self.full_points(self.demo_weights)
+        low, high = U.min(0).values, U.max(0).values
+        margin = self.options["full_margin"] * (high - low)
+        domain = torch.stack([low - margin, high + margin])
+        own = self.full_points(self.obs_W)
+        carried = own if self.earlier is None else torch.cat([self.full_points(self.earlier.weights), own])
+        domain = torch.stack([torch.minimum(domain[0], carried.min(0).values),
+                              torch.maximum(domain[1], carried.max(0).values)])
+        o = self.options
+        if self.earlier is None:
+            self.full = BayesianOptimizer(domain, kappa=o["kappa"], seed=self.seed, num_restarts=4, raw_samples=512,
+                                          refit_every=o["surrogate_refit_every"])
+        else:
+            e = self.earlier
+            self.full = ContextualOptimizer(domain, e.context, e.context_scale, kappa=o["kappa"], seed=self.seed,
+                                            num_restarts=4, raw_samples=512)
+            self.full.observe(self.full_points(e.weights), self.target(e.rewards), e.contexts)
+        self.full.observe(own, self.target(self.obs_R))
+        self.full_region = TrustRegion(domain.shape[1], length_init=o["full_length_init"],
+                                       failure_tolerance=o["full_failure_tolerance"])
+        self.stage = "full"
+
+    def _full_box(self) -> torch.Tensor:
+        """(2, D) trust region of the full stage around the incumbent, in demo units."""
+        low, width = self.full.bounds[0], self.full.bounds[1] - self.full.bounds[0]
+        incumbent = self.full_points(self.obs_W[self.obs_R.argmax()][None])[0]
+        model = self.full.model or self.full.fit()
+        return low + width * self.full_region.box(((incumbent - low) / width).clamp(0, 1), lengthscales_of(model))
+
+    # ------------------------------------------------------------------ protocol
+    def _propose(self, n: int, pending: list[Proposal]):
+        if self.stage == "latent":
+            return super()._propose(n, pending)
+        waiting = [self.full_points(p.weights[None])[0] for p in pending]
+        points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
+        weights = self.full_mean + self.full_scale * points
+        return [(w, u, "search") for w, u in zip(weights, points)]
+
+    def _observe(self, proposals: list[Proposal], rewards: torch.Tensor) -> None:
+        best_before = float(self.obs_R.max()) if self.obs_R.numel() else None
+        searched = torch.tensor([p.phase == "search" for p in proposals])
+        if self.stage == "latent":
+            super()._observe(proposals, rewards)
+        else:
+            for p in proposals:
+                self.pending_points.pop(p.id, None)
+            self.obs_W = torch.cat([self.obs_W, torch.stack([p.weights for p in proposals])])
+            self.obs_R = torch.cat([self.obs_R, rewards])
+            self.full.observe(self.full_points(self.obs_W[-len(proposals):]), self.target(rewards))
+            if best_before is not None and searched.any():
+                self.full_region.update(best_before, rewards[searched])
+                if self.full_region.expired:
+                    self.full_region.restart()
+        if best_before is None or not searched.any():
+            return
+        improved = float(rewards[searched].max()) > best_before + 1e-3 * abs(best_before)
+        self.n_stall = 0 if improved else self.n_stall + 1
+        if self.n_stall >= self.options["stall"] and self.stage == "latent":
+            if self.options["design"] == "handover":
+                self._hand_over()
+            elif self.n_residual < self.demo_weights.shape[1]:
+                self._grow()
+            else:
+                return
+            self.n_stall, self.n_stalls = 0, self.n_stalls + 1
+
+    # ------------------------------------------------------------------ state
+    def _state(self) -> dict:
+        state = {**super()._state(), "stage": self.stage, "n_stall": self.n_stall, "n_stalls": self.n_stalls,
+                 "n_residual": self.n_residual}
+        if self.stage == "full":
+            state["full"] = self.full.state()
+            state["full_region"] = self.full_region.state()
+        return state
+
+    def _load_state(self, state: dict) -> None:
+        self.n_residual = int(state["n_residual"])
+        super()._load_state(state)
+        self.stage, self.n_stall, self.n_stalls = state["stage"], int(state["n_stall"]), int(state["n_stalls"])
+        self.full = BayesianOptimizer.from_state(state["full"]) if self.stage == "full" else None
+        self.full_region = TrustRegion.from_state(state["full_region"]) if self.stage == "full" else None
