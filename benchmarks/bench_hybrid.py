@@ -1,0 +1,55 @@
+"""One iteration (ask + tell) of mi-gplvm-hybrid at a given number of observations, per stage.
+
+    python benchmarks/bench_hybrid.py [--observations 100] [--repeats 5] [--design handover]
+
+PointReachTask (target 2 cm beyond the demos) with its 50 demos (D = 33, Q = 4); the method runs
+``observations`` iterations (10 seed trials, then its own proposals; for the full stage with
+stall=1, i.e. the hand-over at the first search step that does not improve), then ``repeats``
+timed iterations, each one ask, one rollout and one tell. Prints the median wall and CPU (process)
+time of an iteration per stage: on a shared machine the CPU time is the cost, the wall time
+includes the wait.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+
+from torchlatent.method import make_method
+from torchlatent.promp import ProMP
+from torchlatent.tasks import PointReachTask
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--observations", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--design", default="handover")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    task = PointReachTask(target=(0.5, 0.0, -0.042))
+    demos = PointReachTask().demonstrations(50, seed=0)
+    promp = ProMP(11)
+    W = promp.fit(demos)
+    R = torch.tensor([task.reward(d) for d in demos], dtype=torch.float64)
+    for stage, options in (("latent", {"stall": 10_000}), ("full", {"stall": 1})):
+        method = make_method("mi-gplvm-hybrid", W, R, seed=0, n_seed=10, design=args.design, **options)
+        times, cpu = [], []
+        for k in range(args.observations + args.repeats):
+            start, start_cpu = time.perf_counter(), time.process_time()
+            [p] = method.ask()
+            reward = task.rollout(promp.trajectory(p.weights, demos.shape[1])).reward
+            method.tell([p], [reward])
+            if k >= args.observations:
+                times.append(time.perf_counter() - start)
+                cpu.append(time.process_time() - start_cpu)
+        print(f"{stage} stage ({method.stage}, P={method.n_residual}): median iteration {statistics.median(times):.3f} s "
+              f"wall, {statistics.median(cpu):.3f} s CPU over {len(times)} at {args.observations} observations "
+              f"(max {max(times):.3f} s wall)", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,93 @@
+"""Designs and parts of mi-gplvm-hybrid on the TUNING problems only (never the leaderboard's).
+
+    python experiments/hybrid_ablation.py [--problems T1,T2,T3,RT,FT] [--seeds 100-102]
+        [--variants handover,grow,...] [--out experiments/results/hybrid_ablation.json]
+
+Tuning problems (leaderboard.yaml's header): via-point T1 wave (8 demos, seed 201, phase 0.45,
+5 mm), T2 hook (6, 202, 0.60, 7 mm), T3 arc (10, 203, 0.65, 3 mm), 3 seed + 27 search at
+latent_dim 2; RT PointReachTask target (0.47, 0.03, -0.042), 10 seed + 50 search; FT feeding bowl
+[0.578, 0.022, 0.02], 10 seed + 90 search. Each (problem, variant, seed) appends one line to the
+--out file as it ends (a finished line is not run again), so the script resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+from pathlib import Path
+
+from torchlatent import optimize
+from torchlatent.tasks import FeedingTask, PointReachTask, ViaPointTask
+
+VIA = {"T1": ("wave", 8, 201, 0.45, 0.005), "T2": ("hook", 6, 202, 0.60, 0.007), "T3": ("arc", 10, 203, 0.65, 0.003)}
+VARIANTS = {
+    "handover": {"design": "handover"},
+    "grow": {"design": "grow"},
+    "latent-only": {"design": "handover", "stall": 1000},  # no hand-over: mi-gplvm-adaptive's search
+    "handover-stall3": {"design": "handover", "stall": 3},
+    "handover-stall8": {"design": "handover", "stall": 8},
+    "handover-L0.4": {"design": "handover", "full_length_init": 0.4},
+    "handover-L0.1": {"design": "handover", "full_length_init": 0.1},
+    "grow-dims8": {"design": "grow", "grow_dims": 8},
+}
+
+
+def problem(name: str):
+    """(task, demos, n_seed, budget, options) of a tuning problem."""
+    if name in VIA:
+        shape, n, seed, phase, offset = VIA[name]
+        task = ViaPointTask(shape=shape, n_demos=n, demo_seed=seed, via_phase=phase, via_offset=offset)
+        return task, task.demonstrations(), 3, 27, {"latent_dim": 2}
+    if name == "RT":
+        return PointReachTask(target=(0.47, 0.03, -0.042)), PointReachTask().demonstrations(50, seed=0), 10, 50, {}
+    if name == "FT":
+        task = FeedingTask(bowl=[0.578, 0.022, 0.02])
+        return task, task.load_demonstrations()[:50].double(), 10, 90, {}
+    raise SystemExit(f"unknown problem {name!r}")
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--problems", default="T1,T2,T3,RT")
+    parser.add_argument("--seeds", default="100-102")
+    parser.add_argument("--variants", default="handover,grow,latent-only")
+    parser.add_argument("--out", type=Path, default=Path("experiments/results/hybrid_ablation.jsonl"))
+    args = parser.parse_args()
+    first, _, last = args.seeds.partition("-")
+    seeds = range(int(first), int(last or first) + 1)
+    done = set()
+    if args.out.exists():
+        done = {(e["problem"], e["variant"], e["seed"]) for e in map(json.loads, args.out.read_text().splitlines())}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    for name in args.problems.split(","):
+        task, demos, n_seed, budget, options = problem(name)
+        for variant in args.variants.split(","):
+            for seed in seeds:
+                if (name, variant, seed) in done:
+                    continue
+                start = time.time()
+                history = optimize(task, demos, method="mi-gplvm-hybrid", budget=budget, n_seed=n_seed, seed=seed,
+                                   progress=False, **options, **VARIANTS[variant])
+                d = [r.info["distance_m"] for r in history.records]
+                entry = {"problem": name, "variant": variant, "seed": seed, "distances": d,
+                         "best_mm": 1000 * min(d), "wall_s": time.time() - start}
+                with args.out.open("a") as f:
+                    f.write(json.dumps(entry) + "\n")
+                print(name, variant, seed, f"{entry['best_mm']:.3f} mm", f"{entry['wall_s']:.0f} s", flush=True)
+    entries = [json.loads(line) for line in args.out.read_text().splitlines()]
+    print("| problem | variant | runs | median best (mm) | median executions to 1 mm / 1 cm |")
+    print("|---|---|---|---|---|")
+    for key in sorted({(e["problem"], e["variant"]) for e in entries}):
+        rows = [e for e in entries if (e["problem"], e["variant"]) == key]
+        goal = 0.01 if key[0] == "FT" else 0.001
+        to = [next((i + 1 for i, v in enumerate(min(r["distances"][:k + 1]) for k in range(len(r["distances"])))
+                    if v < goal), math.inf) for r in rows]
+        print(f"| {key[0]} | {key[1]} | {len(rows)} | {statistics.median(r['best_mm'] for r in rows):.3f} | "
+              f"{statistics.median(to):g} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,221 @@
+"""mi-gplvm-hybrid: the stall rule, the hand-over and the growing subspace, state, warm start, options."""
+
+import io
+import subprocess
+import sys
+
+import pytest
+import torch
+from driving import drive, reward_of
+
+from torchlatent import make_method, registry
+from torchlatent.contextual import WarmStart
+from torchlatent.demos import DemoSet
+from torchlatent.hybrid import HybridMIGPLVM, seen_context_scale
+from torchlatent.tasks import PointReachTask
+
+SMALL = {"latent_dim": 2, "refit_every": 3, "refit_iter": 10}
+
+
+@pytest.fixture(scope="module")
+def setting():
+    task = PointReachTask(target=(0.5, 0.0, -0.03))  # below every demo's lowest point
+    data = DemoSet.from_task(PointReachTask(), PointReachTask().demonstrations(16, n_steps=40, seed=0), n_basis=5)
+    return task, data
+
+
+def build(data, seed=0, **options):
+    return make_method("mi-gplvm-hybrid", data.weights, data.rewards, seed=seed, n_seed=4, **{**SMALL, **options})
+
+
+def test_registered_with_the_adaptive_options_and_its_own():
+    cls = registry()["mi-gplvm-hybrid"]
+    assert cls is HybridMIGPLVM and set(registry()["mi-gplvm-adaptive"].OPTIONS) < set(cls.OPTIONS)
+    assert cls.OPTIONS["design"] == "handover" and cls.supports_warm_start
+
+
+def test_latent_stage_is_mi_gplvm_adaptive_until_the_stall(setting):
+    """Before the first stall every proposal is the adaptive method's, bit for bit."""
+    task, data = setting
+    hybrid = build(data, seed=3, stall=1000)
+    adaptive = make_method("mi-gplvm-adaptive", data.weights, data.rewards, seed=3, n_seed=4, **SMALL)
+    for a, b in zip(drive(hybrid, task, data, 9), drive(adaptive, task, data, 9), strict=True):
+        assert torch.equal(a.weights, b.weights) and torch.equal(a.point, b.point)
+    assert hybrid.stage == "latent" and hybrid.n_stalls == 0
+
+
+def _in_demo_box(method, proposal) -> bool:
+    latent = method.embedding.latent[: method.demo_weights.shape[0]]
+    z = proposal.point[: method.options["latent_dim"]]
+    return bool(((z >= latent.min(0).values - 1e-9) & (z <= latent.max(0).values + 1e-9)).all())
+
+
+def _decoded(method, proposal) -> bool:
+    """The proposal's weights are the decoded latent point (on the manifold)."""
+    return torch.allclose(method.embedding.decode(proposal.point[None])[0], proposal.weights, atol=1e-9)
+
+
+def test_proposals_leave_the_latent_box_only_after_the_hand_over(setting):
+    task, data = setting
+    method = build(data, seed=1, stall=2)
+    stages = []
+    for _ in range(16):
+        [p] = method.ask()
+        stage = method.stage
+        if stage == "latent":  # on the decoded manifold, inside the latent box
+            assert p.point.shape == (2,) and _in_demo_box(method, p) and _decoded(method, p)
+        else:  # full weight space in demo units, inside the widened demo box
+            assert p.point.shape == (data.weights.shape[1],)
+            assert torch.allclose(method.full_mean + method.full_scale * p.point, p.weights)
+            assert ((p.point >= method.full.bounds[0] - 1e-9) & (p.point <= method.full.bounds[1] + 1e-9)).all()
+        stages.append(stage)
+        method.tell([p], [reward_of(task, data, p.weights)])
+    assert "full" in stages and stages == sorted(stages, key=["latent", "full"].index)
+    assert method.full.train_X.shape[0] == method.obs_W.shape[0] == 16  # every observation kept
+
+
+def test_stall_counts_search_batches_without_improvement(setting):
+    task, data = setting
+    method = build(data, seed=0, stall=3)
+    drive(method, task, data, 4)  # seed trials do not count
+    assert method.n_stall == 0 and method.stage == "latent"
+    for k in range(3):
+        [p] = method.ask()
+        method.tell([p], [-10.0])  # worse than every seed trial
+        assert method.n_stall == (k + 1) % 3
+    assert method.stage == "full" and method.n_stalls == 1
+    [p] = method.ask()
+    method.tell([p], [-1e-9])  # an improvement resets the count
+    assert method.n_stall == 0
+
+
+def test_grow_adds_residual_coordinates_at_each_stall(setting):
+    task, data = setting
+    D = data.weights.shape[1]
+    method = build(data, seed=2, design="grow", stall=1, grow_dims=3)
+    drive(method, task, data, 4)
+    sizes = []
+    for _ in range(6):
+        [p] = method.ask()
+        assert p.point.shape == (2 + method.n_residual,)
+        method.tell([p], [-10.0])
+        sizes.append(method.n_residual)
+    assert sizes[:3] == [3, 9, min(D, 21)] and sizes[-1] == D and method.stage == "latent"
+    V = method.directions
+    assert torch.allclose(V.T @ V, torch.eye(D, dtype=V.dtype), atol=1e-9)  # the whole space, orthonormal
+    assert method.surrogate.train_X.shape == (10, 2 + D)  # every observation carried into the new space
+
+
+@pytest.mark.parametrize("design", ["handover", "grow"])
+def test_state_round_trip_after_a_stall_continues_exactly(setting, design):
+    task, data = setting
+    kwargs = dict(seed=4, design=design, stall=2)
+    reference = drive(build(data, **kwargs), task, data, 14, batch=2)
+    first = build(data, **kwargs)
+    head = drive(first, task, data, 10, batch=2) + first.ask(2)  # pending proposals travel with the state
+    assert first.n_stalls >= 1  # the state is taken after a hand-over / growth
+    buffer = io.BytesIO()
+    torch.save(first.state_dict(), buffer)
+    buffer.seek(0)
+    second = build(data, **kwargs)
+    second.load_state_dict(torch.load(buffer, weights_only=True))
+    assert (second.stage, second.n_residual, second.n_stalls) == (first.stage, first.n_residual, first.n_stalls)
+    pending = [second.pending[p.id] for p in head[10:]]
+    second.tell(pending, [reward_of(task, data, p.weights) for p in pending])
+    tail = drive(second, task, data, 2, batch=2)
+    for a, b in zip(reference, head + tail, strict=True):
+        assert a.id == b.id and torch.equal(a.weights, b.weights) and torch.equal(a.point, b.point)
+
+
+SCRIPT = """
+import hashlib, json
+from torchlatent import make_method
+from torchlatent.demos import DemoSet
+from torchlatent.tasks import PointReachTask
+task = PointReachTask(target=(0.5, 0.0, -0.03))
+data = DemoSet.from_task(PointReachTask(), PointReachTask().demonstrations(16, n_steps=40, seed=0), n_basis=5)
+m = make_method("mi-gplvm-hybrid", data.weights, data.rewards, seed=5, n_seed=4, latent_dim=2, refit_every=3,
+                refit_iter=10, stall=2, design="DESIGN")
+out = []
+for _ in range(12):
+    [p] = m.ask()
+    m.tell([p], [task.rollout(data.promp.trajectory(p.weights, data.n_steps)).reward])
+    out.append(p.weights.tolist())
+print(m.n_stalls, hashlib.sha256(json.dumps(out).encode()).hexdigest())
+"""
+
+
+@pytest.mark.parametrize("design", ["handover", "grow"])
+def test_same_seed_same_proposals_across_processes(design):
+    script = SCRIPT.replace("DESIGN", design)
+    outputs = {subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
+               for _ in range(2)}
+    assert len(outputs) == 1 and int(outputs.pop().split()[0]) >= 1
+
+
+def test_options_are_checked():
+    W, R = torch.randn(10, 6, dtype=torch.float64), torch.randn(10, dtype=torch.float64)
+    for options, name in [({"design": "portfolio"}, "design"), ({"stall": 0}, "stall"),
+                          ({"full_margin": -0.1}, "full_margin"), ({"full_length_init": 2.0}, "full_length_init"),
+                          ({"full_failure_tolerance": 0}, "full_failure_tolerance"), ({"grow_dims": 0}, "grow_dims"),
+                          ({"context_prior": "fixed"}, "context_prior"), ({"stall": 2.5}, "stall"),
+                          ({"design": "grow", "explore": "residual"}, "explore"), ({"rank_k": 0.0}, "rank_k")]:
+        with pytest.raises(ValueError, match=name):
+            make_method("mi-gplvm-hybrid", W, R, n_seed=4, latent_dim=2, **options)
+
+
+def test_seen_context_scale_puts_the_prior_mode_at_the_farthest_context():
+    contexts = torch.tensor([[0.55, 0.085, 0.02], [0.52, 0.033, 0.02]], dtype=torch.float64)
+    new = torch.tensor([0.57, 0.06, 0.02], dtype=torch.float64)
+    fallback = torch.full((3,), 0.05, dtype=torch.float64)
+    scale = seen_context_scale(contexts, new, fallback)
+    d_max = (contexts - new).norm(dim=-1).max()
+    assert torch.allclose(scale * torch.exp(torch.tensor(-1.0, dtype=torch.float64)), d_max.expand(3))
+    assert torch.equal(seen_context_scale(new[None], new, fallback), fallback)
+
+
+def _earlier(data, task, n=6):
+    g = torch.Generator().manual_seed(0)
+    W = data.weights[:n] + 0.01 * torch.randn(n, data.weights.shape[1], dtype=torch.float64, generator=g)
+    R = torch.tensor([reward_of(task, data, w) for w in W], dtype=torch.float64)
+    contexts = torch.tensor([[0.0, 0.02], [0.03, 0.0]], dtype=torch.float64).repeat(n // 2, 1)
+    return WarmStart(W, R, contexts, torch.zeros(2, dtype=torch.float64), torch.full((2,), 0.05, dtype=torch.float64),
+                     torch.empty(0, data.weights.shape[1], dtype=torch.float64))
+
+
+@pytest.mark.parametrize("prior", ["seen", "task"])
+def test_warm_start_uses_earlier_runs_through_the_hand_over(setting, prior):
+    task, data = setting
+    earlier = _earlier(data, task)
+    method = build(data, seed=0, stall=1, context_prior=prior)
+    method.warm_start(earlier)
+    expected = torch.full((2,), 2.718281828459045 * 0.03) if prior == "seen" else earlier.context_scale
+    assert torch.allclose(method.earlier.context_scale, expected.to(torch.float64))
+    assert method.surrogate.train_X.shape[0] == 6
+    drive(method, task, data, 10)
+    if method.stage == "full":  # earlier rollouts enter the full-space surrogate at their contexts
+        assert method.full.train_C.shape[0] == 6 + method.obs_W.shape[0]
+    assert method.n_stalls >= 1
+
+
+def test_zero_earlier_runs_change_nothing(setting):
+    task, data = setting
+    empty = WarmStart(torch.empty(0, data.weights.shape[1], dtype=torch.float64), torch.empty(0, dtype=torch.float64),
+                      torch.empty(0, 2, dtype=torch.float64), torch.zeros(2, dtype=torch.float64),
+                      torch.ones(2, dtype=torch.float64), torch.empty(0, data.weights.shape[1], dtype=torch.float64))
+    plain, warm = build(data, seed=1, stall=2), build(data, seed=1, stall=2)
+    warm.warm_start(empty)
+    for a, b in zip(drive(plain, task, data, 9), drive(warm, task, data, 9), strict=True):
+        assert torch.equal(a.weights, b.weights)
+
+
+def test_optimize_runs_it_on_via_point_demos(tmp_path):
+    from torchlatent import optimize
+    from torchlatent.tasks import ViaPointTask
+
+    task = ViaPointTask(shape="arc", n_demos=6, demo_seed=1, via_offset=0.006)
+    history = optimize(task, task.demonstrations(), method="mi-gplvm-hybrid", budget=8, n_seed=3, seed=0,
+                       directory=tmp_path / "run", n_basis=6, progress=False, latent_dim=2, stall=2)
+    assert [r.phase for r in history.records] == ["seed"] * 3 + ["search"] * 8
+    assert all(0 <= r.info["distance_m"] < 0.1 for r in history.records)
+    assert (tmp_path / "run" / "method_state.pt").is_file()
