@@ -24,13 +24,13 @@ from torchlatent.tasks import FeedingTask, PointReachTask, ViaPointTask
 
 VIA = {"T1": ("wave", 8, 201, 0.45, 0.005), "T2": ("hook", 6, 202, 0.60, 0.007), "T3": ("arc", 10, 203, 0.65, 0.003)}
 VARIANTS = {
-    "handover": {"design": "handover"},
+    "handover": {"design": "handover"},  # the defaults: full_margin 1.0, full_length_init 0.4
+    "handover-m0.5-L0.2": {"design": "handover", "full_margin": 0.5, "full_length_init": 0.2},
     "grow": {"design": "grow"},
     "latent-only": {"design": "handover", "stall": 1000},  # no hand-over: mi-gplvm-adaptive's search
     "handover-stall3": {"design": "handover", "stall": 3},
     "handover-stall8": {"design": "handover", "stall": 8},
-    "handover-L0.4": {"design": "handover", "full_length_init": 0.4},
-    "handover-L0.1": {"design": "handover", "full_length_init": 0.1},
+    "handover-L0.2": {"design": "handover", "full_length_init": 0.2},
     "grow-dims8": {"design": "grow", "grow_dims": 8},
 }
 

@@ -99,11 +99,11 @@ def test_incompatible_runs_and_methods_are_refused(tmp_path, demos):
         optimize(PointReachTask(), demos, budget=1, warm_start=[tmp_path / "basis7"], **SMALL)
     with pytest.raises(ValueError, match="lists the run's own directory"):
         optimize(task, demos, budget=1, directory=tmp_path / "self", warm_start=[tmp_path / "self"], **SMALL)
-    for method in ("mi-gplvm", "mi-gplvm-adaptive"):
+    for method in ("mi-gplvm", "mi-gplvm-adaptive", "mi-gplvm-hybrid"):
         with pytest.raises(ValueError, match="batch_acquisition='pure-exploration' does not combine with a warm"):
             optimize(task, demos, method, budget=1, warm_start=[tmp_path / "basis7"], n_basis=7,
                      batch_acquisition="pure-exploration", **{k: v for k, v in SMALL.items() if k != "n_basis"})
-    assert warm_start_methods() == ["gplvm", "mi-gplvm", "mi-gplvm-adaptive"]
+    assert warm_start_methods() == ["gplvm", "mi-gplvm", "mi-gplvm-adaptive", "mi-gplvm-hybrid"]
     with pytest.raises(ValueError, match="method 'reps' cannot use warm_start .*: gplvm, mi-gplvm, mi-gplvm-adapt"):
         optimize(task, demos, "reps", budget=1, n_seed=3, n_basis=5, progress=False, via_point_hint=True)
     with pytest.raises(ValueError, match="offers no via-points"):

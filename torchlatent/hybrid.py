@@ -84,8 +84,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     """
 
     name = "mi-gplvm-hybrid"
-    OPTIONS = {**AdaptiveMIGPLVM.OPTIONS, "design": "handover", "stall": 5, "full_margin": 0.5,
-               "full_length_init": 0.2, "full_failure_tolerance": 4, "grow_dims": 4, "context_prior": "seen"}
+    OPTIONS = {**AdaptiveMIGPLVM.OPTIONS, "design": "handover", "stall": 5, "full_margin": 1.0,
+               "full_length_init": 0.4, "full_failure_tolerance": 4, "grow_dims": 4, "context_prior": "seen"}
     CHOICES = {**AdaptiveMIGPLVM.CHOICES, "design": DESIGNS, "context_prior": CONTEXT_PRIORS}
 
     def __init__(self, weights, rewards, seed: int = 0, n_seed: int = 10, **options):
