@@ -168,9 +168,14 @@ def report(root: Path) -> tuple[str, dict]:
             lines += [f"| {m} | {r['scratch_runs']} / {r['warm_runs']} | {r['scratch_to_1cm']:g} / "
                       f"{r['scratch_to_3mm']:g} | {r['warm_to_1cm']:g} / {r['warm_to_3mm']:g} |" for m, r in rows.items()]
         lines += ["", f"Best: **{entry['best']}**, {entry['margin']}.", ""]
-    summary = ["| problem | kind | best method | by how much |", "|---|---|---|---|"]
-    summary += [f"| {name} | {e['kind']} | {e['best']} | {e['margin']} |" for name, e in data.items()]
+    summary = ["| problem | kind | methods (finished runs each) | best method | by how much |", "|---|---|---|---|---|"]
+    summary += [f"| {name} | {e['kind']} | {', '.join(f'{m} ({_runs(r)})' for m, r in e['methods'].items())} | "
+                f"{e['best']} | {e['margin']} |" for name, e in data.items()]
     return "\n".join(summary + [""] + lines), data
+
+
+def _runs(row: dict) -> str:
+    return str(row["runs"]) if "runs" in row else f"{row['scratch_runs']}+{row['warm_runs']}"
 
 
 def run(config_path: Path, problems: list[str] | None, methods: list[str] | None) -> None:

@@ -213,7 +213,7 @@ def test_optimize_runs_it_on_via_point_demos(tmp_path):
     from torchlatent import optimize
     from torchlatent.tasks import ViaPointTask
 
-    task = ViaPointTask(shape="arc", n_demos=6, demo_seed=1, via_offset=0.006)
+    task = ViaPointTask(shape="loop", n_demos=9, demo_seed=13, via_offset=0.006)
     history = optimize(task, task.demonstrations(), method="mi-gplvm-hybrid", budget=8, n_seed=3, seed=0,
                        directory=tmp_path / "run", n_basis=6, progress=False, latent_dim=2, stall=2)
     assert [r.phase for r in history.records] == ["seed"] * 3 + ["search"] * 8
