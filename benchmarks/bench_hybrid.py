@@ -1,6 +1,7 @@
 """One iteration (ask + tell) of mi-gplvm-hybrid at a given number of observations, per stage.
 
     python benchmarks/bench_hybrid.py [--observations 100] [--repeats 5] [--design handover]
+        [--options '{"surrogate_refit_every": 10}'] [--stages latent,full]
 
 PointReachTask (target 2 cm beyond the demos) with its 50 demos (D = 33, Q = 4); the method runs
 ``observations`` iterations (10 seed trials, then its own proposals; for the full stage with
@@ -13,6 +14,7 @@ includes the wait.
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import time
 
@@ -28,6 +30,8 @@ def main():
     parser.add_argument("--observations", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--design", default="handover")
+    parser.add_argument("--options", default="{}", help="JSON options of the method")
+    parser.add_argument("--stages", default="latent,full")
     args = parser.parse_args()
     torch.set_num_threads(1)
     task = PointReachTask(target=(0.5, 0.0, -0.042))
@@ -36,6 +40,9 @@ def main():
     W = promp.fit(demos)
     R = torch.tensor([task.reward(d) for d in demos], dtype=torch.float64)
     for stage, options in (("latent", {"stall": 10_000}), ("full", {"stall": 1})):
+        if stage not in args.stages.split(","):
+            continue
+        options = {**options, **json.loads(args.options)}
         method = make_method("mi-gplvm-hybrid", W, R, seed=0, n_seed=10, design=args.design, **options)
         times, cpu = [], []
         for k in range(args.observations + args.repeats):
@@ -46,9 +53,9 @@ def main():
             if k >= args.observations:
                 times.append(time.perf_counter() - start)
                 cpu.append(time.process_time() - start_cpu)
-        print(f"{stage} stage ({method.stage}, P={method.n_residual}): median iteration {statistics.median(times):.3f} s "
-              f"wall, {statistics.median(cpu):.3f} s CPU over {len(times)} at {args.observations} observations "
-              f"(max {max(times):.3f} s wall)", flush=True)
+        print(f"{stage} stage ({method.stage}, P={method.n_residual}): median iteration "
+              f"{statistics.median(times):.3f} s wall, {statistics.median(cpu):.3f} s CPU over {len(times)} at "
+              f"{args.observations} observations (max {max(times):.3f} s wall)", flush=True)
 
 
 if __name__ == "__main__":

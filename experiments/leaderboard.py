@@ -93,7 +93,8 @@ def headline(kind: str, row: dict) -> tuple:
 def margin(kind: str, best: dict, second: dict) -> str:
     """How much the best row beats the runner-up, in the headline figure."""
     if kind == "via-point":
-        return f"{second['best_mm'] / best['best_mm']:.2f}x closer ({best['best_mm']:.3f} vs {second['best_mm']:.3f} mm)"
+        a, b = best["best_mm"], second["best_mm"]
+        return f"{b / a:.2f}x closer ({a:.3f} vs {b:.3f} mm)"
     if kind == "reach":
         return (f"{best['within_1mm']} vs {second['within_1mm']} runs within 1 mm; median best "
                 f"{best['best_mm']:.2f} vs {second['best_mm']:.2f} mm")
@@ -153,7 +154,8 @@ def report(root: Path) -> tuple[str, dict]:
             lines += [f"| {m} | {r['runs']} | {r['best_mm']:.3f} | {r['le_0.2mm']}/{r['runs']} | {r['to_1mm']:g} |"
                       for m, r in rows.items()]
         elif kind == "reach":
-            lines += ["| method | runs | runs within 1 mm in 60 | median best after 60 (mm) | median executions to 1 mm |",
+            lines += ["| method | runs | runs within 1 mm in 60 | median best after 60 (mm) | "
+                      "median executions to 1 mm |",
                       "|---|---|---|---|---|"]
             lines += [f"| {m} | {r['runs']} | {r['within_1mm']}/{r['runs']} | {r['best_mm']:.2f} | {r['to_1mm']:g} |"
                       for m, r in rows.items()]
@@ -166,7 +168,8 @@ def report(root: Path) -> tuple[str, dict]:
             lines += ["| method | runs (scratch / warm) | scratch: executions to 1 cm / 3 mm | warm: to 1 cm / 3 mm |",
                       "|---|---|---|---|"]
             lines += [f"| {m} | {r['scratch_runs']} / {r['warm_runs']} | {r['scratch_to_1cm']:g} / "
-                      f"{r['scratch_to_3mm']:g} | {r['warm_to_1cm']:g} / {r['warm_to_3mm']:g} |" for m, r in rows.items()]
+                      f"{r['scratch_to_3mm']:g} | {r['warm_to_1cm']:g} / {r['warm_to_3mm']:g} |"
+                      for m, r in rows.items()]
         lines += ["", f"Best: **{entry['best']}**, {entry['margin']}.", ""]
     summary = ["| problem | kind | methods (finished runs each) | best method | by how much |", "|---|---|---|---|---|"]
     summary += [f"| {name} | {e['kind']} | {', '.join(f'{m} ({_runs(r)})' for m, r in e['methods'].items())} | "
