@@ -16,7 +16,7 @@ problem's headline figure and by how much it beats the runner-up. Headline figur
   reach (R)       runs within 1 mm in the 60 executions (higher), then the median best (mm)
   feeding (E*)    median executions to 3 mm (lower), then the median best after 100 (mm)
   new-bowl        median executions to 3 mm of the warm-started runs (lower)
-Writes <out>.md and <out>.json.
+Writes <out>.md and <out>.json (medians that are infinite, never reached, are null there).
 """
 
 from __future__ import annotations
@@ -177,6 +177,15 @@ def report(root: Path) -> tuple[str, dict]:
     return "\n".join(summary + [""] + lines), data
 
 
+def _strict(value):
+    """``value`` with every non-finite number as None (never reached / not measured): strict JSON."""
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def _runs(row: dict) -> str:
     return str(row["runs"]) if "runs" in row else f"{row['scratch_runs']}+{row['warm_runs']}"
 
@@ -228,7 +237,7 @@ def main():
         text, data = report(args.root)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.with_suffix(".md").write_text(text + "\n")
-        args.out.with_suffix(".json").write_text(json.dumps(data, indent=1, default=str) + "\n")
+        args.out.with_suffix(".json").write_text(json.dumps(_strict(data), indent=1, allow_nan=False) + "\n")
         print(text)
 
 
