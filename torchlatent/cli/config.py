@@ -29,7 +29,7 @@ DEFAULTS: dict = {
     "seed": 0,
     "budget": 40,
     "task": {
-        "name": "feeding",  # feeding | point-reach | gymnasium | custom | external (study driven from outside)
+        "name": "feeding",  # feeding | point-reach | via-point | gymnasium | custom | external (driven from outside)
         "bowl": [0.55, 0.05, 0.02],
         "space": "cartesian",  # feeding: cartesian (r = 3 ee positions) | joint (r = 7 joint angles)
         "robot": "wam",  # feeding: wam | panda | path/to/scene.xml (an MJCF feeding scene with your arm)
@@ -39,7 +39,7 @@ DEFAULTS: dict = {
         "demos": "default",  # default (shipped file) | generate | a .npy/.npz/.csv file or a CSV directory
         "demo_seed": 0,
         "target": "",  # custom: "module:Class" of the task
-        "options": {},  # custom: keyword arguments of that class; gymnasium: of GymnasiumTask (free-form)
+        "options": {},  # custom, via-point, gymnasium: keyword arguments of the task class (free-form)
         "env": "",  # gymnasium: the env id, e.g. Reacher-v5 (gymnasium-robotics ids too)
         "mode": "actions",  # gymnasium: actions (the ProMP is the action sequence) | targets (a tracked path)
         "make": {},  # gymnasium: keyword arguments of gymnasium.make (free-form)
@@ -72,7 +72,7 @@ DEFAULTS: dict = {
 FREE_FORM = ("task.options", "task.make", "sweep.variants")
 
 CHOICES = {
-    "task.name": ("feeding", "point-reach", "gymnasium", "custom", "external"),
+    "task.name": ("feeding", "point-reach", "via-point", "gymnasium", "custom", "external"),
     "task.mode": ("actions", "targets"),
     "task.space": ("cartesian", "joint"),
     "task.on_failure": ("penalise", "stop"),

@@ -21,22 +21,29 @@ from torchlatent.study.history import History
 from torchlatent.study.records import is_finite_number, read_history_csv, summarise
 from torchlatent.study.run_directory import RunDirectory, RunDirectoryError
 from torchlatent.study.study import Study
-from torchlatent.tasks import FeedingTask, PointReachTask
+from torchlatent.tasks import FeedingTask, PointReachTask, ViaPointTask
 from torchlatent.tasks.base import context_of, context_scale_of, goals_of, metric_names, metrics_of, via_points_of
 
 
 def make_task(config: dict):
     """The task of ``task.name``: feeding (on ``task.robot``) and point-reach use ``task.bowl`` as
-    their target; a gymnasium task is :class:`torchlatent.tasks.GymnasiumTask` of ``task.env`` in
-    ``task.mode``, with ``task.options`` its keyword arguments and ``task.make`` those of
-    ``gymnasium.make``; a custom task is ``task.target`` ("module:Class") built with
-    ``task.options``; an external task has no task object (None): the user's code executes the trials."""
+    their target; via-point is :class:`ViaPointTask` of ``task.options`` against the
+    ``task.n_demos`` demos of seed ``task.demo_seed``; a gymnasium task is
+    :class:`torchlatent.tasks.GymnasiumTask` of ``task.env`` in ``task.mode``, with ``task.options``
+    its keyword arguments and ``task.make`` those of ``gymnasium.make``; a custom task is
+    ``task.target`` ("module:Class") built with ``task.options``; an external task has no task
+    object (None): the user's code executes the trials."""
     task_cfg = config["task"]
     if task_cfg["name"] == "feeding":
         return FeedingTask(bowl=task_cfg["bowl"], seed=task_cfg["demo_seed"], space=task_cfg["space"],
                            robot=task_cfg["robot"], ee=task_cfg["ee"] or None, keep_level=task_cfg["keep_level"])
     if task_cfg["name"] == "point-reach":
         return PointReachTask(target=task_cfg["bowl"], seed=task_cfg["demo_seed"])
+    if task_cfg["name"] == "via-point":
+        try:
+            return ViaPointTask(**task_cfg["options"], n_demos=task_cfg["n_demos"], demo_seed=task_cfg["demo_seed"])
+        except (TypeError, ValueError) as err:
+            raise ConfigError(f"config key 'task.options' does not fit ViaPointTask: {err}") from None
     if task_cfg["name"] == "external":
         return None
     if task_cfg["name"] == "gymnasium":

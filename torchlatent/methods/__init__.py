@@ -24,6 +24,7 @@ from torchlatent.methods.adaptive import AdaptiveMIGPLVM
 from torchlatent.methods.base import Method, Proposal, SeededSurrogateMethod
 from torchlatent.methods.bo_full import BOFull
 from torchlatent.methods.cmaes import CMAES
+from torchlatent.methods.hybrid import HybridMIGPLVM
 from torchlatent.methods.latent import GPLVMUCB, MIGPLVMUCB
 from torchlatent.methods.reps import REPS, reps_update
 from torchlatent.methods.turbo import TuRBO
@@ -96,9 +97,9 @@ def warm_start_method(method: Method, earlier: WarmStart) -> None:
     method.warm_start(earlier)
 
 
-for _builtin in (MIGPLVMUCB, GPLVMUCB, AdaptiveMIGPLVM, BOFull, CMAES, REPS, TuRBO):
+for _builtin in (MIGPLVMUCB, GPLVMUCB, AdaptiveMIGPLVM, HybridMIGPLVM, BOFull, CMAES, REPS, TuRBO):
     register(_builtin)
 
-__all__ = ["AdaptiveMIGPLVM", "BOFull", "CMAES", "ENTRY_POINT_GROUP", "GPLVMUCB", "MIGPLVMUCB", "Method", "Proposal",
-           "REPS", "SeededSurrogateMethod", "TuRBO", "WarmStart", "config_section", "make_method", "register",
-           "registry", "reps_update", "warm_start_method", "warm_start_methods"]
+__all__ = ["AdaptiveMIGPLVM", "BOFull", "CMAES", "ENTRY_POINT_GROUP", "GPLVMUCB", "HybridMIGPLVM", "MIGPLVMUCB",
+           "Method", "Proposal", "REPS", "SeededSurrogateMethod", "TuRBO", "WarmStart", "config_section", "make_method",
+           "register", "registry", "reps_update", "warm_start_method", "warm_start_methods"]

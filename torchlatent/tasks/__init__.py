@@ -3,8 +3,9 @@
 from torchlatent.tasks.feeding import FeedingTask
 from torchlatent.tasks.interactive import InteractiveTask
 from torchlatent.tasks.point_reach import PointReachTask
+from torchlatent.tasks.via_point import ViaPointTask
 
-__all__ = ["FeedingTask", "GymnasiumTask", "InteractiveTask", "PointReachTask"]
+__all__ = ["FeedingTask", "GymnasiumTask", "InteractiveTask", "PointReachTask", "ViaPointTask"]
 
 
 def __getattr__(name: str):
