@@ -27,26 +27,9 @@ import statistics
 from pathlib import Path
 
 import torch
-from toolkit.curves import collect
-
-from torchlatent.study.records import read_history_csv
+from toolkit.curves import collect, distances, first_below
 
 REACH_TARGET = (0.5, 0.0, -0.042)  # 2 cm below the lowest executed point of the 50 demos (-0.0217)
-
-
-def distances(run: Path) -> list[float]:
-    """Distance after each execution (seed + search) of a finished run, metres."""
-    return [r["distance_m"] for r in read_history_csv(run / "history.csv") if r["phase"] != "demo"]
-
-
-def first_below(values: list[float], threshold: float) -> float:
-    """1-based execution at which the best so far first gets below ``threshold`` (inf: never)."""
-    best = math.inf
-    for i, v in enumerate(values, 1):
-        best = min(best, v)
-        if best < threshold:
-            return i
-    return math.inf
 
 
 def face_fraction(run: Path) -> float | None:

@@ -29,11 +29,10 @@ import math
 import statistics
 from pathlib import Path
 
-from toolkit.curves import collect
+from toolkit.curves import collect, distances, first_below
 
 from torchlatent.cli.config import load_config
 from torchlatent.cli.sweep import run_sweep
-from torchlatent.study.records import read_history_csv
 
 HERE = Path(__file__).resolve().parent
 CONFIG = HERE / "configs" / "leaderboard.yaml"
@@ -41,21 +40,6 @@ CONFIG = HERE / "configs" / "leaderboard.yaml"
 
 def kind_of(problem: str) -> str:
     return {"V": "via-point", "R": "reach", "E": "feeding"}.get(problem[0], "new-bowl")
-
-
-def distances(run: Path) -> list[float]:
-    """Distance (m) after each execution (seed + search) of a run, in order."""
-    return [r["distance_m"] for r in read_history_csv(run / "history.csv") if r["phase"] != "demo"]
-
-
-def first_below(values: list[float], threshold: float) -> float:
-    """1-based execution at which the best so far first gets below ``threshold`` (inf: never)."""
-    best = math.inf
-    for i, v in enumerate(values, 1):
-        best = min(best, v)
-        if best < threshold:
-            return i
-    return math.inf
 
 
 def _median(values) -> float:

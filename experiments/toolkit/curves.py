@@ -107,3 +107,18 @@ def report_sweep(sweep_dir: Path) -> str:
     table = markdown_table(results_table(groups))
     (Path(sweep_dir) / "results.md").write_text(table + "\n")
     return table
+
+
+def distances(run: Path) -> list[float]:
+    """Distance (m) after each execution (seed + search) of a run, in order."""
+    return [r["distance_m"] for r in read_history_csv(run / "history.csv") if r["phase"] != "demo"]
+
+
+def first_below(values: list[float], threshold: float) -> float:
+    """1-based execution at which the best so far first gets below ``threshold`` (inf: never)."""
+    best = math.inf
+    for i, v in enumerate(values, 1):
+        best = min(best, v)
+        if best < threshold:
+            return i
+    return math.inf
