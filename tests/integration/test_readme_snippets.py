@@ -13,7 +13,8 @@ def test_methods_snippet():
     task = PointReachTask()
     data = DemoSet.from_task(task, list(task.demonstrations(20, seed=0)), n_basis=11)
     W, R = data.weights, data.rewards  # (N, D), (N,)
-    assert sorted(registry()) == ["bo-full", "cmaes", "gplvm", "mi-gplvm", "mi-gplvm-adaptive", "reps", "turbo-full"]
+    assert sorted(registry()) == ["bo-full", "cmaes", "gplvm", "mi-gplvm", "mi-gplvm-adaptive", "mi-gplvm-hybrid",
+                                  "reps", "turbo-full"]
     method = make_method("mi-gplvm", W, R, seed=0, n_seed=10, latent_dim=4)
     proposals = method.ask(2)
     rewards = torch.tensor([task.reward(data.promp.trajectory(p.weights, data.n_steps)) for p in proposals])

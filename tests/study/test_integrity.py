@@ -1,6 +1,7 @@
 """Study integrity: one commit point per trial, rolled-back appends, careful repair, run ids,
 symlinks refused. Each test is one numbered failure of issue 20 (``itemN`` in its name)."""
 
+import csv
 import errno
 import io
 import json
@@ -206,8 +207,9 @@ def test_item12_a_completed_trial_with_an_error_key_is_not_counted_as_failed(tmp
     study.ask(2)
     study.tell(0, -0.1, info={"error": "a warning of the robot's, the motion ran"})
     study.fail(1, "gripper fault")
-    rows = (tmp_path / "s" / "history.csv").read_text().splitlines()
-    assert rows[-2].endswith(",") and rows[-1].endswith("gripper fault")
+    rows = list(csv.DictReader((tmp_path / "s" / "history.csv").open()))
+    assert (rows[-2]["error"], rows[-2]["state"]) == ("", "complete")
+    assert (rows[-1]["error"], rows[-1]["state"]) == ("gripper fault", "failed")
 
 
 @pytest.mark.parametrize("state", [{}, [1, 2], {"n_finished": "x", "method": {}}, {"n_finished": 0, "method": 3}])

@@ -320,7 +320,8 @@ def plot_study(run_dir: Path) -> list[Path]:
     """``torchlatent plot`` of a study: summary.json and plots/learning_curve.png."""
     from torchlatent.cli.study_plots import plot_study as draw
     from torchlatent.study.export import study_summary
-    from torchlatent.study.study import LOCK_WAIT_S, Study
+    from torchlatent.study.storage import LOCK_WAIT_S
+    from torchlatent.study.study import Study
 
     study = Study.load(run_dir, read_only=True)
     run = study.storage.run

@@ -397,7 +397,7 @@ def check_reward(reward) -> float:
     elif isinstance(reward, np.ndarray | np.generic) and reward.size == 1:
         value = reward.item()
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"reward must be a finite number, got {reward!r}")
+        raise ValueError(f"reward must be a finite number, got {reward!r} of type {type(reward).__name__}")
     try:
         value = float(value)
     except OverflowError:
