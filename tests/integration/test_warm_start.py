@@ -60,7 +60,7 @@ def test_contexts_are_recorded_and_reloaded(tmp_path, demos):
     task = ContextReach(target=(0.5, 0.02, 0.0))
     optimize(task, demos, budget=2, seed=0, directory=tmp_path / "run", **SMALL)
     rows = rows_of(tmp_path / "run" / "history.csv")
-    assert list(rows[0])[-5:] == ["context_0", "context_1", "context_2", "wall_time_s", "error"]
+    assert list(rows[0])[-6:] == ["context_0", "context_1", "context_2", "wall_time_s", "error", "state"]
     assert all([float(r[f"context_{i}"]) for i in range(3)] == [0.5, 0.02, 0.0] for r in rows)
     assert all(e["context"] == [0.5, 0.02, 0.0] for e in entries_of(tmp_path / "run" / "rollouts.jsonl"))
     study = Study.load(tmp_path / "run")
