@@ -288,3 +288,44 @@ def test_a_history_csv_of_an_earlier_version_keeps_its_columns(study_dir, capsys
     rows = list(csv.reader(path.open()))
     assert {len(row) for row in rows} == {len(rows[0])} and rows[0][-1] == "error"
     assert rows[-1][4] != "" and rows[-1][-1] == "e-stop"  # the old way: the worst reward written
+
+
+# ---------------------------------------------------------------------- integrity 15: a failed study
+def test_a_failed_study_leaves_no_directory_and_names_only_its_own_options(tmp_path, capsys, monkeypatch):
+    demos, rewards = write_demos(tmp_path)
+    few = tmp_path / "few.npy"
+    np.save(few, np.zeros(3))
+    run = tmp_path / "new" / "deeper" / "robot"
+
+    def study(*extra):
+        capsys.readouterr()
+        code = main(["study", "experiments/configs/feeding.yaml", "task.name=external", f"task.demos={demos}",
+                     "task.n_demos=0", f"output.dir={run}", "method.name=reps", "method.n_seed=3",
+                     "method.n_basis=5", "budget=4", *extra])
+        return code, capsys.readouterr().err
+
+    assert study(f"task.demo_rewards={few}")[0] == 2  # refused before the directory is begun
+    assert not (tmp_path / "new").exists()
+    code, err = study(f"task.demo_rewards={rewards}", "method.name=mi-gplvm", "method.mi_gplvm.latent_dim=2",
+                      f"warm_start=[{tmp_path}]")  # refused by Study.create, after the directory was begun
+    assert code == 2 and "warm_start needs the study's context" in err
+    assert not (tmp_path / "new").exists()
+
+    def interrupted(*args, **kwargs):
+        assert (run / "config.yaml").is_file()
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as patch:
+        patch.setattr(Study, "create", interrupted)
+        code, err = study(f"task.demo_rewards={rewards}")
+    assert code == 130 and "--resume" not in err and not (tmp_path / "new").exists()
+    (tmp_path / "new").mkdir()  # a parent of the user's stays
+    assert study(f"task.demo_rewards={rewards}", "method.reps.epsilon=-1")[0] == 2
+    assert study(f"task.demo_rewards={rewards}", f"warm_start=[{tmp_path}]")[0] == 2
+    assert [p.name for p in tmp_path.joinpath("new").iterdir()] == []
+    assert study(f"task.demo_rewards={rewards}")[0] == 0
+    code, err = study(f"task.demo_rewards={rewards}")  # a study is there now
+    assert code == 2 and "--resume" not in err and "--overwrite" not in err
+    assert "already holds a study or run: choose another output.dir" in err
+    assert f"torchlatent ask {run}" in err and f"torchlatent study {run} --budget N" in err
+    assert Study.load(run, read_only=True).n_finished == 0  # the study that was there is untouched

@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _dispatch(args)
     except KeyboardInterrupt:
-        print("torchlatent: interrupted; every finished rollout is on disk (continue with --resume)", file=sys.stderr)
+        print(f"torchlatent: interrupted; {_INTERRUPTED.get(args.command, 'nothing half-done is kept')}",
+              file=sys.stderr)
         return 130
     except Exception as err:
         tasks = sys.modules.get("torchlatent.tasks.base")  # imported by every command that can stop a run
@@ -129,6 +130,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"torchlatent: error: {' '.join(str(err).split())}", file=sys.stderr)  # one line
             return 2
         raise
+
+
+_INTERRUPTED = {  # what an interrupted command leaves, in terms of the options it accepts
+    "run": "every finished rollout is on disk (continue with --resume)",
+    "sweep": "every finished rollout is on disk (run the sweep again to continue it)",
+    "study": "a study being created leaves no directory behind (run the command again)",
+}
 
 
 def _configure_logging(args) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 from pathlib import Path
@@ -305,35 +306,82 @@ def summarise_run(run: RunDirectory, config: dict) -> dict:
 
 
 def create_study(config: dict) -> Study:
-    """``torchlatent study``: a new study in ``output.dir`` whose trials the user's code executes."""
+    """``torchlatent study``: a new study in ``output.dir`` whose trials the user's code executes.
+
+    Everything that can be checked without the directory is checked first; if anything fails
+    after the directory was begun (the demos' rewards, the method's fit, a full disk, Ctrl-C),
+    what was written is removed again, so that no half-made run directory is left behind.
+
+    Raises:
+        ConfigError: ``output.dir`` already holds a run or a study, or holds other files; the
+            demos, their rewards or the method's options do not fit.
+    """
     task = make_task(config)
     demos = load_demos(config, task) if task is not None else _external_demos(config)
     check_against_demos(config, demos)
-    run = prepare_run(config, resume=False, overwrite=False)
+    external_rewards = external_demo_rewards(config, demos) if task is None else None
+    run = RunDirectory(config["output"]["dir"])
+    try:
+        run.check_usable()
+    except RunDirectoryError as err:
+        raise ConfigError(str(err)) from None
+    if run.is_run:
+        raise ConfigError(_occupied(run))
+    made = []  # the directory and the parents this call creates, deepest first
+    folder = run.path
+    while not folder.exists():
+        made.append(folder)
+        folder = folder.parent
+    run_id = None
+    try:
+        run.create(overwrite=False)
+        run_id = run.run_id
+        with run.lock():
+            run.write_atomic(run.config, dump_config_text(config).encode())
+            return _new_study(run, config, task, demos, external_rewards)
+    except BaseException:
+        if run_id is not None:
+            run.discard(run_id)
+            for folder in made[1:]:
+                with contextlib.suppress(OSError):
+                    folder.rmdir()  # only if empty
+        raise
+
+
+def _occupied(run: RunDirectory) -> str:
+    """Why ``torchlatent study`` refuses the run directory ``run``, naming what it can do instead."""
+    if run.has_study:
+        return (f"output.dir {run.path} already holds a study or run: choose another output.dir for a new "
+                f"study (continue that one with torchlatent ask {run.path}, or raise its budget with "
+                f"torchlatent study {run.path} --budget N)")
+    return (f"output.dir {run.path} is a run directory without a study (a run that stopped before its first "
+            "trial): choose another output.dir, or delete that directory")
+
+
+def _new_study(run: RunDirectory, config: dict, task, demos: torch.Tensor, external_rewards) -> Study:
     m = config["method"]
-    with run.lock():
-        if task is None:
-            rewards, metrics, names, goals = external_demo_rewards(config, demos), None, (), {}
-        else:
-            rewards = demo_rewards(run, config, task, demos)
-            metrics = [metrics_of(task, d, float(r)) for d, r in zip(demos, rewards)]
-            names, goals = metric_names(task), goals_of(task)
-        context = context_of(task)
-        scale = None if context is None else context_scale_of(task, context)
-        via = via_points_of(task, demos) if config["via_point_hint"] else None
-        try:
-            study = Study.create(run, demos, rewards, method=m["name"], n_seed=m["n_seed"], seed=config["seed"],
-                                 n_basis=m["n_basis"], budget=m["n_seed"] + config["budget"], metric_names=names,
-                                 goals=goals, demo_metrics=metrics, context=context, context_scale=scale,
-                                 warm_start=config["warm_start"], via_points=via, **method_options(config))
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
-        columns = describe_demos(config["task"]["demos"]) if task is None or config["task"]["demos"] not in \
-            ("default", "generate") else None
-        if columns is not None and len(columns["names"]) == demos.shape[-1]:
-            study.spec = {**study.spec, "columns": columns}  # the user's names and duration for ask / tell
-            run.write_atomic(run.study, json.dumps(study.spec, indent=1).encode())
-        return study
+    if task is None:
+        rewards, metrics, names, goals = external_rewards, None, (), {}
+    else:
+        rewards = demo_rewards(run, config, task, demos)
+        metrics = [metrics_of(task, d, float(r)) for d, r in zip(demos, rewards)]
+        names, goals = metric_names(task), goals_of(task)
+    context = context_of(task)
+    scale = None if context is None else context_scale_of(task, context)
+    via = via_points_of(task, demos) if config["via_point_hint"] else None
+    try:
+        study = Study.create(run, demos, rewards, method=m["name"], n_seed=m["n_seed"], seed=config["seed"],
+                             n_basis=m["n_basis"], budget=m["n_seed"] + config["budget"], metric_names=names,
+                             goals=goals, demo_metrics=metrics, context=context, context_scale=scale,
+                             warm_start=config["warm_start"], via_points=via, **method_options(config))
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    columns = describe_demos(config["task"]["demos"]) if task is None or config["task"]["demos"] not in \
+        ("default", "generate") else None
+    if columns is not None and len(columns["names"]) == demos.shape[-1]:
+        study.spec = {**study.spec, "columns": columns}  # the user's names and duration for ask / tell
+        run.write_atomic(run.study, json.dumps(study.spec, indent=1).encode())
+    return study
 
 
 def _external_demos(config: dict) -> torch.Tensor:

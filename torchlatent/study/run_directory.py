@@ -116,6 +116,25 @@ class RunDirectory:
                 self.delete_run_files()
                 self._write_marker()  # a new run: a new id
 
+    def discard(self, run_id: str) -> None:
+        """Remove the run ``run_id`` that this process has just begun here and could not finish
+        (a failed ``torchlatent study``): the files a run writes, their temporary files, the lock
+        and the marker; then the directory itself if nothing else is left in it. A directory that
+        now holds another run (another id) is left alone.
+        """
+        try:
+            if not self.is_run or self.run_id != run_id:
+                return
+        except RunDirectoryError:  # a marker without an id: not the run begun here
+            return
+        self.delete_run_files()
+        for name in (*self.FILES, self.MARKER):
+            (self.path / f"{name}.tmp").unlink(missing_ok=True)
+        (self.path / self.LOCK).unlink(missing_ok=True)
+        (self.path / self.MARKER).unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            self.path.rmdir()  # only if empty
+
     def _write_marker(self) -> None:
         self.write_atomic(self.path / self.MARKER, f"torchlatent run directory\nid: {uuid.uuid4().hex[:12]}\n".encode())
 
