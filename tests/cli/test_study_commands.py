@@ -329,3 +329,18 @@ def test_a_failed_study_leaves_no_directory_and_names_only_its_own_options(tmp_p
     assert "already holds a study or run: choose another output.dir" in err
     assert f"torchlatent ask {run}" in err and f"torchlatent study {run} --budget N" in err
     assert Study.load(run, read_only=True).n_finished == 0  # the study that was there is untouched
+
+
+# ---------------------------------------------------------------------- integrity 16: ask --n past the seeds
+def test_ask_n_larger_than_the_seed_trials_left_hands_out_the_seeds(tmp_path, capsys):
+    run = make_study(tmp_path, "method.name=bo-full", "budget=10")  # 3 seed trials
+    capsys.readouterr()
+    assert main(["ask", str(run), "--n", "10", "--out", str(tmp_path / "next.csv")]) == 0
+    captured = capsys.readouterr()
+    assert [line.split()[:2] for line in captured.out.splitlines()] == [["0", "seed"], ["1", "seed"], ["2", "seed"]]
+    assert "3 of 10 trials: the search trials come once the seed trials are told" in captured.err
+    assert (tmp_path / "next_2.csv").is_file()
+    for number in ("0", "1"):
+        assert main(["tell", str(run), number, "-0.02"]) == 0
+    lines = ask(run, capsys, "--n", "4")
+    assert lines[0::2] == ["2", "3", "4", "5"] and lines[1::2] == ["seed", "search", "search", "search"]

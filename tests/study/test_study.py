@@ -214,3 +214,19 @@ def test_a_crash_between_the_record_and_its_csv_row_is_repaired(tmp_path, reach)
     (tmp_path / "s" / "method_state.pt").write_bytes(b"not a torch file")
     with pytest.raises(ValueError, match="method_state.pt cannot be read"):
         Study.load(tmp_path / "s")
+
+
+@pytest.mark.parametrize("method", ["mi-gplvm", "bo-full", "turbo-full", "mi-gplvm-adaptive", "mi-gplvm-hybrid"])
+def test_a_batch_larger_than_the_seed_trials_left_hands_out_the_seeds_first(tmp_path, reach, method):
+    task, _, _ = reach
+    study = new_study(tmp_path / "s", reach, method=method)  # 3 seed trials, budget 8
+    seeds = study.ask(5)  # no reward yet: the surrogate cannot propose, so the seed trials alone
+    assert [(t.number, t.phase) for t in seeds] == [(0, "seed"), (1, "seed"), (2, "seed")]
+    assert [t.number for t in study.ask(5)] == [0, 1, 2]  # asked again: the same pending trials
+    with pytest.raises(ValueError, match=r"can propose no new trial before trials \[0, 1, 2\] are told"):
+        study.ask_new()
+    for trial in seeds[:2]:
+        study.tell(trial.number, task.rollout(trial.trajectory).reward)
+    batch = Study.load(tmp_path / "s").ask(5)  # two rewards in: the pending seed, then search trials
+    assert [(t.number, t.phase) for t in batch] == [(2, "seed"), (3, "search"), (4, "search"), (5, "search"),
+                                                   (6, "search")]

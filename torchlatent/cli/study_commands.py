@@ -49,7 +49,9 @@ def add_parsers(sub) -> None:
                     "execute their own; the pending trials are passed to the acquisition so the new ones differ.",
         epilog=example("torchlatent ask runs/robot --out next.csv\ntorchlatent ask runs/robot --new --out mine.csv"))
     ask.add_argument("run_dir", help="the study's directory")
-    ask.add_argument("--n", type=int, default=1, help="trials to ask for (default 1)")
+    ask.add_argument("--n", type=int, default=1,
+                     help="trials to ask for (default 1); fewer when the budget ends, or when the seed trials "
+                          "run out before their rewards are told (the search trials follow those tells)")
     ask.add_argument("--new", action="store_true", help="only new trials, never a pending one (several workers)")
     ask.add_argument("--out", default=None,
                      help="write the trajectory as CSV (the demos' column names; 'time' in seconds when the demos "
@@ -172,6 +174,8 @@ def _ask(args) -> int:
     n = _at_least(args.n, "--n", 1)
     study = Study.load(args.run_dir)
     trials = study.ask_new(n) if args.new else study.ask(n)
+    if len(trials) < n:
+        print(f"{len(trials)} of {n} trials: {_why_fewer(study)}", file=sys.stderr)
     names, duration = read_columns(study)
     for trial in trials:
         line = f"{trial.number} {trial.phase}"
@@ -183,6 +187,16 @@ def _ask(args) -> int:
             line += f" {path}"
         print(line)
     return 0
+
+
+def _why_fewer(study) -> str:
+    """Why ``ask --n`` handed out fewer trials than asked for (stderr; stdout keeps one line a trial)."""
+    if study.budget is not None and study.method.n_proposed >= study.budget:
+        return f"the budget of {study.budget} trials ends here (torchlatent study RUN --budget N raises it)"
+    seeds = [t.number for t in study.pending if t.phase in ("seed", "hint")]
+    if seeds:
+        return "the search trials come once the seed trials are told (the surrogate needs their rewards)"
+    return "the method proposes more once the pending trials are told"
 
 
 def _tell(args) -> int:

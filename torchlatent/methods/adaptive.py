@@ -230,6 +230,13 @@ class AdaptiveMIGPLVM(Method):
         self.surrogate.observe(points, self.target(self.earlier.rewards), self.earlier.contexts)
 
     # ------------------------------------------------------------------ protocol
+    def ask_limit(self) -> int | None:
+        """Any number once the surrogate has two observations; before that the hint and seed
+        proposals still queued (the search needs their rewards)."""
+        if self.surrogate.train_X.shape[0] >= 2:
+            return None
+        return int(self.first_queue.shape[0] + self.seed_queue.numel())
+
     def _propose(self, n: int, pending: list[Proposal]):
         proposals = []
         while len(proposals) < n and self.first_queue.shape[0]:

@@ -130,7 +130,8 @@ class Method:
 
     def ask_limit(self) -> int | None:
         """How many new proposals ``ask`` can make before the next tell (None: any number);
-        population methods cannot start a generation while the last one has untold members."""
+        population methods cannot start a generation while the last one has untold members, and
+        a surrogate method with fewer than two rewards can only hand out its seed proposals."""
         return None
 
     def tell(self, proposals: list[Proposal], rewards) -> None:
@@ -210,6 +211,15 @@ class SeededSurrogateMethod(Method):
             points = self.surrogate.suggest(n - len(proposals), torch.stack(waiting) if waiting else None)
             proposals += [(w, x, "search") for w, x in zip(self._decode(points), points)]
         return proposals
+
+    def ask_limit(self) -> int | None:
+        """Any number once the surrogate has two observations; before that only the queued
+        proposals that need no surrogate (the seed trials): the search comes after their tells."""
+        return None if self.surrogate.train_X.shape[0] >= 2 else self._queued()
+
+    def _queued(self) -> int:
+        """Proposals still to hand out that need no surrogate."""
+        return int(self.seed_queue.numel())
 
     def _observe(self, proposals: list[Proposal], rewards: torch.Tensor) -> None:
         self.surrogate.observe(torch.stack([p.point for p in proposals]), rewards)

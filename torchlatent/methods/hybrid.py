@@ -189,6 +189,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         return low + width * self.full_region.box(((incumbent - low) / width).clamp(0, 1), lengthscales_of(model))
 
     # ------------------------------------------------------------------ protocol
+    def ask_limit(self) -> int | None:
+        return super().ask_limit() if self.stage == "latent" else None
+
     def _propose(self, n: int, pending: list[Proposal]):
         if self.stage == "latent":
             return super()._propose(n, pending)

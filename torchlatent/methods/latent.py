@@ -90,6 +90,9 @@ class MIGPLVMUCB(SeededSurrogateMethod):
         pending = list(pending) + [Proposal(-1, weights, point, phase) for weights, point, phase in first]
         return first + super()._propose(n - len(first), pending)
 
+    def _queued(self) -> int:
+        return super()._queued() + int(self.first_queue.shape[0])
+
     @property
     def latent_model(self) -> MIGPLVM:
         return self.gplvm

@@ -92,6 +92,11 @@ class TuRBO(Method):
     def _unit(self, W: torch.Tensor) -> torch.Tensor:
         return (W - self.low) / self.width
 
+    def ask_limit(self) -> int | None:
+        """Any number once two observations of the current region are in; before that the rest
+        of its design (the Thompson samples need their rewards)."""
+        return None if self.train_W.shape[0] >= 2 else int(self.design.shape[0])
+
     def _propose(self, n: int, pending: list[Proposal]):
         proposals = []
         while len(proposals) < n and self.design.shape[0]:

@@ -170,7 +170,14 @@ class Study:
 
     # ------------------------------------------------------------------ ask / tell
     def ask(self, n: int | None = None) -> Trial | list[Trial]:
-        """The next trial (``n=None``), or a batch of ``n``: pending trials first, then new ones.
+        """The next trial (``n=None``), or a batch of up to ``n``: pending trials first, then new ones.
+
+        A batch is shorter than ``n`` when the budget ends first, or when the method cannot
+        propose more before its next tell (:meth:`torchlatent.methods.Method.ask_limit`): with
+        fewer seed trials left than asked for, before the surrogate has two rewards, the batch is
+        the remaining seed trials alone, and the search trials come once those are told; with
+        the surrogate's rewards in, the seed trials and then search trials (a REPS or CMA-ES
+        generation likewise ends a batch).
 
         Raises:
             ValueError: the study has used its whole ``budget``.
@@ -183,12 +190,17 @@ class Study:
             if budget is not None:
                 new = min(new, budget - self.method.n_proposed)
             if new > 0:
+                new = _within(new, self.method.ask_limit())
+            if new > 0:
                 self._stale = True
                 trials += [self._trial(p) for p in self.method.ask(new)]
                 self.storage.save_state(self._state)
                 self._stale = False
-            if not trials:
+            if not trials and budget is not None and self.method.n_proposed >= budget:
                 raise ValueError(f"the study has used its whole budget of {budget} trials")
+            if not trials:  # not reached by the built-in methods: a limit of 0 comes with pending trials
+                raise ValueError(f"method {self.spec['method']!r} can propose no new trial before its pending "
+                                 "trials are told")
         return trials[0] if n is None else trials
 
     def tell(self, number: int, reward: float, executed=None, info: dict | None = None) -> Trial:
@@ -343,10 +355,13 @@ class Study:
         """New trials only (``n=None``: one), for a worker that wants its own motion while others
         execute theirs: the pending trials are not handed out again but passed to the acquisition
         as pending points, so the new ones keep away from them. (``ask`` re-asks pending trials
-        first, the safe choice after a crash.)
+        first, the safe choice after a crash.) As with :meth:`ask`, a batch is shorter than
+        ``n`` when the method cannot propose more before its next tell (the last seed trials
+        before the surrogate has two rewards).
 
         Raises:
-            ValueError: the budget leaves fewer than ``n`` new trials (none is then asked).
+            ValueError: the budget leaves fewer than ``n`` new trials, or the method can propose
+                none before pending trials are told (none is then asked).
         """
         count = 1 if n is None else check_positive_int(n, "n")
         with self._session():
@@ -355,6 +370,11 @@ class Study:
             if left is not None and left < count:
                 raise ValueError(f"the study's budget of {budget} trials leaves {left} new trials, not {count} "
                                  "(extend it with Study.extend or torchlatent study RUN --budget N)")
+            count = _within(count, self.method.ask_limit())
+            if count == 0:
+                raise ValueError(f"method {self.spec['method']!r} can propose no new trial before trials "
+                                 f"{[t.number for t in self.pending]} are told (the seed trials' rewards, or "
+                                 "a generation's, come first)")
             self._stale = True
             trials = [self._trial(p) for p in self.method.ask(count)]
             self.storage.save_state(self._state)
@@ -386,6 +406,11 @@ class Study:
 
 SPEC_KEYS = ("method", "options", "seed", "n_seed", "n_basis", "budget", "metric_names", "goals", "labels",
              "created")
+
+
+def _within(n: int, limit: int | None) -> int:
+    """``n``, at most ``limit`` (None: no limit)."""
+    return n if limit is None else min(n, limit)
 
 
 def check_reward(reward) -> float:
