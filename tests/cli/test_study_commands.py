@@ -344,3 +344,28 @@ def test_ask_n_larger_than_the_seed_trials_left_hands_out_the_seeds(tmp_path, ca
         assert main(["tell", str(run), number, "-0.02"]) == 0
     lines = ask(run, capsys, "--n", "4")
     assert lines[0::2] == ["2", "3", "4", "5"] and lines[1::2] == ["seed", "search", "search", "search"]
+
+
+# ---------------------------------------------------------------------- integrity 21: flags after overrides
+@pytest.mark.parametrize("argv", [["--quiet", "seed=3", "method.name=reps"], ["seed=3", "--quiet", "method.name=reps"],
+                                  ["seed=3", "method.name=reps", "--quiet"]])
+def test_flags_may_come_before_between_or_after_the_overrides(monkeypatch, capsys, argv):
+    import torchlatent.cli.runner as runner
+
+    calls = []
+    monkeypatch.setattr(runner, "run_experiment", lambda config, **kwargs: calls.append((config, kwargs)) or {})
+    assert main(["run", "experiments/configs/feeding.yaml", *argv]) == 0
+    [(config, kwargs)] = calls
+    assert (config["seed"], config["method"]["name"], kwargs["progress"]) == (3, "reps", False)
+
+
+def test_study_budget_between_overrides_and_unknown_flags_after_them(tmp_path, capsys):
+    run = make_study(tmp_path, "--budget", "6", "seed=2")
+    study = Study.load(run, read_only=True)
+    assert (study.budget, study.spec["seed"]) == (9, 2)
+    with pytest.raises(SystemExit):
+        main(["run", "experiments/configs/feeding.yaml", "seed=3", "--quite", "budget=2"])
+    assert "unrecognized arguments: --quite" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["status", str(run), "seed=3"])
+    assert "unrecognized arguments: seed=3" in capsys.readouterr().err

@@ -107,11 +107,24 @@ def _did_you_mean(parser: argparse.ArgumentParser, argv: list[str]) -> None:
             parser.error(f"unknown command {words[0]!r}; did you mean {close[0]!r}?")
 
 
+def _late_overrides(parser: argparse.ArgumentParser, args, extras: list[str]):
+    """``args`` with the ``key=value`` overrides that came after a flag (``run CFG --quiet seed=3``:
+    argparse ends a ``nargs="*"`` positional at the first option and leaves the rest over);
+    anything else left over is an error, as with ``parse_args``."""
+    if not extras:
+        return args
+    options = [word for word in extras if word.startswith("-")]
+    if options or not hasattr(args, "overrides"):
+        parser.error(f"unrecognized arguments: {' '.join(options or extras)}")
+    args.overrides = [*args.overrides, *extras]
+    return args
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = _parser()
     _did_you_mean(parser, argv)
-    args = parser.parse_args(negative_rewards_as_options(argv))
+    args = _late_overrides(parser, *parser.parse_known_args(negative_rewards_as_options(argv)))
     _configure_logging(args)
     if os.getcwd() not in sys.path:  # user tasks "module:Class" next to the config; never ahead of libraries
         sys.path.append(os.getcwd())
