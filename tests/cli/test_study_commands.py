@@ -369,3 +369,35 @@ def test_study_budget_between_overrides_and_unknown_flags_after_them(tmp_path, c
     with pytest.raises(SystemExit):
         main(["status", str(run), "seed=3"])
     assert "unrecognized arguments: seed=3" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- integrity 23: a study made in Python
+def test_suggest_and_tell_executed_on_a_study_created_from_python(tmp_path, capsys, caplog):
+    from torchlatent.cli.runner import suggest_next
+
+    demos = np.stack([np.stack([np.linspace(0, 1, 20) * (1 + 0.1 * k)] * 3, axis=1) for k in range(8)])
+    run = tmp_path / "py"
+    Study.create(run, demos, -np.linspace(0.1, 0.2, 8), method="reps", n_basis=4, budget=4,
+                 metric_names=("distance_m",))
+    assert not (run / "config.yaml").exists()
+    capsys.readouterr()
+    assert main(["suggest", str(run)]) == 0
+    assert "trial 0 (search), not asked yet" in capsys.readouterr().err
+    assert suggest_next(run).shape == (20, 3)
+    out = tmp_path / "next.csv"
+    number = ask(run, capsys, "--out", str(out))[0]
+    with caplog.at_level("WARNING", logger="torchlatent"):
+        assert main(["tell", str(run), number, "-0.02", "--executed", str(out)]) == 0
+    assert "the metrics distance_m are not recorded" in caplog.text and "no config.yaml" in caplog.text
+    assert """--info '{"distance_m": VALUE}'""" in caplog.text
+    number = ask(run, capsys, "--out", str(out))[0]
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="torchlatent"):
+        assert main(["tell", str(run), number, "-0.01", "--executed", str(out), "--info",
+                     '{"distance_m": 0.004}']) == 0
+    assert caplog.text == ""
+    study = Study.load(run, read_only=True)
+    assert [t.info.get("distance_m") for t in study.trials] == [None, 0.004]
+    assert study.trials[0].executed.shape == (20, 3)
+    with pytest.raises(ValueError, match="holds no run or study"):
+        suggest_next(tmp_path)

@@ -437,10 +437,13 @@ def render_best(run_dir, out) -> Path:
 
 
 def suggest_next(run_dir) -> torch.Tensor | None:
-    """The trajectory the run in ``run_dir`` would execute next, computing it without writing
-    anything (None when the run has used its whole budget)."""
-    run, _ = open_run(run_dir)
+    """The trajectory the run or study in ``run_dir`` would execute next, computing it without
+    writing anything (None when it has used its whole budget). A study created from Python
+    (``Study.create`` with a directory, no config.yaml) works as well."""
+    run = RunDirectory(run_dir)
     if not run.has_study:
-        raise ValueError(f"run_dir {run.path} holds no study yet (it stopped before its first trial)")
+        what = "a study yet (it stopped before its first trial)" if run.config.is_file() else \
+            "no run or study (study.json is missing)"
+        raise ValueError(f"run_dir {run.path} holds {what}")
     trial = Study.load(run, read_only=True).peek()
     return None if trial is None else trial.trajectory

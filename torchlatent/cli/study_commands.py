@@ -248,15 +248,21 @@ def _reward(text: str) -> float:
 def _task_metrics(run_dir: Path, executed, reward: float, info: dict) -> dict:
     """The metrics the study's task declares, computed from the executed trajectory where the
     robot side did not report them (feeding: distance_m, score); none for external tasks or
-    when the robot side reported every metric (the task is then not built)."""
+    when the robot side reported every metric (the task is then not built). A study created
+    from Python has no config.yaml to build its task from: the metrics it declares and --info
+    did not give are then not recorded, with a warning naming them."""
     import yaml
 
     from torchlatent.study.run_directory import RunDirectory
 
     spec = RunDirectory.read_json(run_dir / "study.json")
-    if not spec["metric_names"] or all(name in info for name in spec["metric_names"]):
+    missing = [name for name in spec["metric_names"] if name not in info]
+    if not missing:
         return {}
     if not (run_dir / "config.yaml").is_file():
+        logger.warning("the metrics %s are not recorded: %s has no config.yaml to build the task that computes "
+                       "them (a study created with Study.create); give them with --info '{%s}'",
+                       ", ".join(missing), run_dir, ", ".join(f'"{name}": VALUE' for name in missing))
         return {}
     raw = yaml.safe_load((run_dir / "config.yaml").read_text())
     if not isinstance(raw, dict) or raw.get("task", {}).get("name") == "external":
