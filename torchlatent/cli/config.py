@@ -28,6 +28,7 @@ DEFAULTS: dict = {
     "plugins": [],  # modules imported before the config is checked: the methods they register become choices
     "seed": 0,
     "budget": 40,
+    "direction": "maximize",  # maximize the task's reward | minimize it (a task that returns a cost)
     "task": {
         "name": "feeding",  # feeding | point-reach | via-point | gymnasium | custom | external (driven from outside)
         "bowl": [0.55, 0.05, 0.02],
@@ -72,6 +73,7 @@ DEFAULTS: dict = {
 FREE_FORM = ("task.options", "task.make", "sweep.variants")
 
 CHOICES = {
+    "direction": ("maximize", "minimize"),
     "task.name": ("feeding", "point-reach", "via-point", "gymnasium", "custom", "external"),
     "task.mode": ("actions", "targets"),
     "task.space": ("cartesian", "joint"),

@@ -74,7 +74,8 @@ def plot_latent(history: History, path: Path, surrogate=None, score=neg_log10_sc
     demo_scores = [score(r) for r in history.demo_rewards.tolist()]
     for ax, (i, j) in zip(axes[0], pairs):
         if surrogate is not None and i != j:
-            _surrogate_slice(ax, surrogate, history.best().point, i, j)
+            _surrogate_slice(ax, surrogate, history.best().point, i, j, 1.0 if history.direction == "maximize"
+                             else -1.0)
         sc = ax.scatter(X[:, i], X[:, j], c=demo_scores, cmap="viridis", s=18, label="demos")
         for phase, marker in (("seed", "s"), ("search", "x")):
             chosen = [r.point for r in history.records if r.phase == phase]
@@ -90,7 +91,9 @@ def plot_latent(history: History, path: Path, surrogate=None, score=neg_log10_sc
     plt.close(fig)
 
 
-def _surrogate_slice(ax, surrogate, through: torch.Tensor, i: int, j: int, n: int = 40) -> None:
+def _surrogate_slice(ax, surrogate, through: torch.Tensor, i: int, j: int, sign: float = 1.0, n: int = 40) -> None:
+    """The surrogate's mean on the (i, j) slice through ``through``, in the task's sign (the
+    surrogate models ``sign * reward``)."""
     low, high = surrogate.bounds
     gi = torch.linspace(low[i].item(), high[i].item(), n, dtype=torch.float64)
     gj = torch.linspace(low[j].item(), high[j].item(), n, dtype=torch.float64)
@@ -98,8 +101,8 @@ def _surrogate_slice(ax, surrogate, through: torch.Tensor, i: int, j: int, n: in
     mesh_i, mesh_j = torch.meshgrid(gi, gj, indexing="xy")
     grid[:, i], grid[:, j] = mesh_i.reshape(-1), mesh_j.reshape(-1)
     mean, _ = surrogate.predict(grid)
-    contours = ax.contourf(mesh_i.numpy(), mesh_j.numpy(), mean.reshape(n, n).numpy(), levels=12, cmap="Greys_r",
-                           alpha=0.5)
+    contours = ax.contourf(mesh_i.numpy(), mesh_j.numpy(), (sign * mean).reshape(n, n).numpy(), levels=12,
+                           cmap="Greys_r" if sign > 0 else "Greys", alpha=0.5)
     ax.figure.colorbar(contours, ax=ax, label="surrogate mean reward", location="bottom", shrink=0.8)
 
 
@@ -119,7 +122,8 @@ def plot_run(plots: Path, history: History, task, demos: torch.Tensor) -> list[P
         to_ee = to_ee or (lambda path: path)
         paths.append(plots / "paths_3d.png")
         target = getattr(task, "bowl", getattr(task, "target", None))
-        best = sorted(history.records, key=lambda r: r.reward, reverse=True)[:3]
+        sign = 1.0 if history.direction == "maximize" else -1.0
+        best = sorted(history.records, key=lambda r: sign * r.reward, reverse=True)[:3]
         plot_paths_3d(torch.stack([to_ee(d) for d in demos]), paths[-1], best=[to_ee(r.executed) for r in best],
                       target=target)
     if history.demo_latent is not None:

@@ -260,7 +260,7 @@ def run_experiment(config: dict, resume: bool = False, overwrite: bool = False, 
                                n_basis=m["n_basis"], on_failure=config["task"]["on_failure"], progress=progress,
                                demo_rewards=rewards, batch_size=m["batch_size"], workers=config["task"]["workers"],
                                warm_start=config["warm_start"], via_point_hint=config["via_point_hint"],
-                               **method_options(config))
+                               direction=config["direction"], **method_options(config))
             return write_outputs(run, config, history, task, demos)
     except RunDirectoryError as err:
         raise ConfigError(str(err)) from None
@@ -300,7 +300,8 @@ def summarise_run(run: RunDirectory, config: dict) -> dict:
     demo = [r["reward"] for r in rows if r["phase"] == "demo"]
     trials = [{**r, "failed": bool(r["error"])} for r in rows if r["phase"] != "demo"]
     summary = summarise(trials, demo, {k: tuple(v) for k, v in spec["goals"].items()}, config["method"]["n_seed"],
-                        config["method"]["name"], config["seed"], tuple(spec["metric_names"]))
+                        config["method"]["name"], config["seed"], tuple(spec["metric_names"]),
+                        direction=spec.get("direction", "maximize"))
     summary["wall_time_s"] = max((r["wall_time_s"] for r in trials), default=0.0)
     return summary
 
@@ -373,7 +374,8 @@ def _new_study(run: RunDirectory, config: dict, task, demos: torch.Tensor, exter
         study = Study.create(run, demos, rewards, method=m["name"], n_seed=m["n_seed"], seed=config["seed"],
                              n_basis=m["n_basis"], budget=m["n_seed"] + config["budget"], metric_names=names,
                              goals=goals, demo_metrics=metrics, context=context, context_scale=scale,
-                             warm_start=config["warm_start"], via_points=via, **method_options(config))
+                             warm_start=config["warm_start"], via_points=via, direction=config["direction"],
+                             **method_options(config))
     except ValueError as err:
         raise ConfigError(str(err)) from None
     columns = describe_demos(config["task"]["demos"]) if task is None or config["task"]["demos"] not in \

@@ -287,7 +287,8 @@ def _status(args) -> int:
         return 0
     best = study.best_trial
     failed = sum(t.state == "failed" for t in study.trials)
-    print(f"method {study.spec['method']}, seed {study.spec['seed']}: {study.n_finished} finished "
+    direction = "" if study.direction == "maximize" else f", {study.direction} (rewards are costs)"
+    print(f"method {study.spec['method']}, seed {study.spec['seed']}{direction}: {study.n_finished} finished "
           f"({failed} failed) of {study.budget} trials")
     if best is not None:
         extras = "".join(f", {k} {v!r}" for k, v in best.info.items() if k in study.spec["metric_names"])

@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from torchlatent.study.export import best_so_far  # noqa: E402
+from torchlatent.study.records import best_value  # noqa: E402
 
 
 def plot_study(study, folder: Path) -> list[Path]:
@@ -25,9 +26,9 @@ def plot_study(study, folder: Path) -> list[Path]:
 
 
 def study_figure(study):
-    """Best reward so far against executions (seed and search trials alike, failed ones
-    included), one panel more per goal metric (lower is better, the goal's threshold drawn and
-    named after the goal and the metric)."""
+    """Best reward so far (the lowest for a study that minimises) against executions (seed and
+    search trials alike, failed ones included), one panel more per goal metric (lower is better,
+    the goal's threshold drawn and named after the goal and the metric)."""
     goals = study.spec["goals"]
     metrics = list(dict.fromkeys(metric for metric, _ in goals.values()))
     fig, axes = plt.subplots(1 + len(metrics), 1, figsize=(7, 3 + 2.5 * len(metrics)), squeeze=False)
@@ -37,8 +38,9 @@ def study_figure(study):
     ax.scatter(executions, [t.reward if t.state == "complete" else None for t in study.trials], s=10,
                color="grey", label="trials")
     if study.data.rewards.numel():
-        ax.axhline(float(study.data.rewards.max()), color="tab:green", lw=0.8, ls=":", label="best demo")
-    ax.set_ylabel("reward")
+        ax.axhline(best_value(study.data.rewards.tolist(), study.direction), color="tab:green", lw=0.8, ls=":",
+                   label="best demo")
+    ax.set_ylabel("reward" if study.direction == "maximize" else "reward (a cost: minimised)")
     for ax, metric in zip(axes[1:, 0], metrics):
         best, curve = None, []
         for t in study.trials:

@@ -39,7 +39,7 @@ def optimize(task: Task, demos, method: str = "mi-gplvm", budget: int = 40, n_se
              directory=None, n_basis: int = 11, on_failure: str = "penalise", callback: Callback | None = None,
              progress: bool = True, demo_rewards=None, label: str | None = None, overwrite: bool = False,
              batch_size: int = 1, workers: int = 1, warm_start=(), via_point_hint: bool = False,
-             **options) -> History:
+             direction: str = "maximize", **options) -> History:
     """Improve a motion on ``task`` with a registered method.
 
     The demos' rewards come from ``task.reward`` (or ``demo_rewards``); the method is fitted to
@@ -74,6 +74,9 @@ def optimize(task: Task, demos, method: str = "mi-gplvm", budget: int = 40, n_se
             ``[]`` is no warm start, bit for bit.
         via_point_hint: first execute the ProMP conditioned on ``task.via_points(demos)``
             (:meth:`torchlatent.primitives.promp.ProMP.condition`), e.g. the feeding task's bowl centre.
+        direction: ``"minimize"`` for a task whose reward is a cost (lower is better); the method
+            is told its negative, everything else keeps the task's values (:meth:`Study.create`).
+            A study reloaded from ``directory`` keeps the direction it was created with.
         options: the method's own options (e.g. ``latent_dim=4, kappa=1.0`` for ``mi-gplvm``).
 
     Returns:
@@ -94,7 +97,7 @@ def optimize(task: Task, demos, method: str = "mi-gplvm", budget: int = 40, n_se
     storage = open_storage(directory)
     with torch_threads(), seeded(seed), storage.hold(), _rollout_pool(task, workers) as pool:
         study = _open_study(task, demos, method, n_seed, seed, storage, n_basis, total, demo_rewards, label,
-                            overwrite, options, warm_start, via_point_hint)
+                            overwrite, options, warm_start, via_point_hint, direction)
         history = history_of(study)
         done = study.n_finished >= total  # a finished run reloaded: no second bar
         bar = tqdm(total=total, initial=study.n_finished, disable=not progress or done, desc="rollouts")
@@ -114,7 +117,7 @@ def optimize(task: Task, demos, method: str = "mi-gplvm", budget: int = 40, n_se
 
 
 def _open_study(task, demos, method, n_seed, seed, storage, n_basis, total, demo_rewards, label, overwrite,
-                options, warm_start, via_point_hint) -> Study:
+                options, warm_start, via_point_hint, direction) -> Study:
     if storage.holds_study and not overwrite:
         return Study.load(storage)
     trajectories = as_demo_list(demos, "demos")
@@ -127,7 +130,8 @@ def _open_study(task, demos, method, n_seed, seed, storage, n_basis, total, demo
                         n_basis=n_basis, budget=total, metric_names=metric_names(task), goals=goals_of(task),
                         demo_metrics=demo_metrics, label=label, overwrite=overwrite, context=context,
                         context_scale=scale, warm_start=warm_start,
-                        via_points=via_points_of(task, trajectories) if via_point_hint else None, **options)
+                        via_points=via_points_of(task, trajectories) if via_point_hint else None,
+                        direction=direction, **options)
 
 
 def _rollout_pool(task, workers: int):
@@ -222,7 +226,7 @@ def _reward_value(reward) -> float:
 def history_of(study: Study) -> History:
     """The :class:`History` of a study's finished trials (with the latent model, if any)."""
     method = study.method
-    history = History(study.data.rewards, records=[_record(t) for t in study.trials])
+    history = History(study.data.rewards, records=[_record(t) for t in study.trials], direction=study.direction)
     gplvm = method.latent_model
     if gplvm is not None:
         history.mi, history.demo_latent = gplvm.mi, gplvm.latent

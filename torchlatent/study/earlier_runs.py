@@ -12,13 +12,16 @@ import torch
 
 from torchlatent._checks import DTYPE, as_tensor
 from torchlatent.methods.warm_start import WarmStart
-from torchlatent.study.records import MAX_REWARD, is_finite_number
+from torchlatent.study.records import DIRECTIONS, MAX_REWARD, is_finite_number, sign_of
 from torchlatent.study.run_directory import RunDirectory, RunDirectoryError
 
 
 def read_earlier_runs(directories, n_basis: int, n_dof: int, context, context_scale=None,
                       first=None) -> WarmStart:
     """The finished trials of earlier runs (failed ones left out) for a run at ``context``.
+
+    The rewards are what each run's method maximised: a run that minimised (``direction``
+    ``"minimize"`` in its study.json) gives its costs negated.
 
     Args:
         directories: run (study) directories of any method, same demonstrations or not.
@@ -49,13 +52,17 @@ def read_earlier_runs(directories, n_basis: int, n_dof: int, context, context_sc
             raise ValueError(f"warm_start run {run.path} has {dims // spec.get('n_basis', 1)} DoF x "
                              f"{spec.get('n_basis')} basis functions, this run {n_dof} x {n_basis}: runs of "
                              "another robot or DoF layout cannot warm-start it")
+        direction = spec.get("direction", "maximize")
+        if direction not in DIRECTIONS:
+            raise ValueError(f"warm_start run {run.path}: study.json direction must be one of "
+                             f"{', '.join(DIRECTIONS)}, got {direction!r}")
         if len(spec["context"]) != context.shape[0]:
             raise ValueError(f"warm_start run {run.path} has a context of {len(spec['context'])} values, this "
                              f"run {context.shape[0]}")
         for line, entry in enumerate(entries, start=1):
             _check_entry(entry, D, context.shape[0], f"warm_start run {run.path}: rollouts.jsonl entry {line}")
             weights.append(entry["weights"])
-            rewards.append(entry["reward"])
+            rewards.append(sign_of(direction) * entry["reward"])
             contexts.append(entry.get("context", spec["context"]))
     as_t = lambda values, shape: torch.tensor(values, dtype=DTYPE).reshape(shape)
     first = torch.empty(0, D, dtype=DTYPE) if first is None else as_tensor(first, "first", ndim=2)

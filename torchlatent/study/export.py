@@ -72,7 +72,7 @@ def study_summary(study) -> dict:
     checkpoints = tuple(k for k in (10, 20, 30) if search is None or k <= search)
     summary = summarise(rows, study.data.rewards.tolist(), {k: tuple(v) for k, v in spec["goals"].items()},
                         spec["n_seed"], spec["labels"]["method"], spec["seed"], tuple(spec["metric_names"]),
-                        checkpoints)
+                        checkpoints, study.direction)
     best = study.best_trial
     summary.update({"best_trial": None if best is None else best.number, "budget": spec["budget"],
                     "pending": [t.number for t in study.pending],
@@ -81,10 +81,11 @@ def study_summary(study) -> dict:
 
 
 def best_so_far(study) -> list[float | None]:
-    """The best reward after each execution (failed trials count as executions), (n_finished,)."""
+    """The best reward after each execution (failed trials count as executions), (n_finished,);
+    the lowest so far for a study that minimises."""
     best, curve = None, []
     for t in study.trials:
-        if t.state == "complete" and (best is None or t.reward > best):
+        if t.state == "complete" and (best is None or study.sign * t.reward > study.sign * best):
             best = t.reward
         curve.append(best)
     return curve

@@ -53,6 +53,8 @@ class History:
         model: the fitted :class:`torchlatent.LatentModel` of a latent run (not saved by ``save``;
             use :func:`torchlatent.save_checkpoint`).
         surrogate: the run's :class:`torchlatent.BayesianOptimizer`, likewise.
+        direction: ``"maximize"``, or ``"minimize"`` for a run whose rewards are costs (the
+            rewards are kept as the task returned them; :meth:`best` is then the lowest).
     """
 
     demo_rewards: torch.Tensor
@@ -61,6 +63,7 @@ class History:
     records: list[RolloutRecord] = field(default_factory=list)
     model: object | None = field(default=None, repr=False, compare=False)
     surrogate: object | None = field(default=None, repr=False, compare=False)
+    direction: str = "maximize"
 
     @property
     def rewards(self) -> torch.Tensor:
@@ -68,10 +71,11 @@ class History:
         return torch.tensor([r.reward for r in self.records], dtype=DTYPE)
 
     def best(self) -> RolloutRecord:
-        """The rollout with the highest reward."""
+        """The rollout with the highest reward (the lowest for ``direction="minimize"``)."""
         if not self.records:
             raise ValueError("the history holds no rollouts")
-        return max(self.records, key=lambda r: r.reward)
+        sign = 1.0 if self.direction == "maximize" else -1.0
+        return max(self.records, key=lambda r: sign * r.reward)
 
     def to_records(self) -> list[dict]:
         """One flat dict per rollout: rollout, phase, reward, wall_time and the info entries."""
@@ -86,6 +90,7 @@ class History:
             "demo_rewards": self.demo_rewards.tolist(),
             "mi": None if self.mi is None else self.mi.tolist(),
             "demo_latent": None if self.demo_latent is None else self.demo_latent.tolist(),
+            "direction": self.direction,
             "records": [
                 {**asdict(r), **{k: getattr(r, k).tolist() for k in TENSOR_FIELDS}}
                 for r in self.records
@@ -103,4 +108,5 @@ class History:
         for r in payload["records"]:
             r = {("point" if k == "latent" else k): v for k, v in r.items()}
             records.append(RolloutRecord(**{**r, **{k: as_t(r[k]) for k in TENSOR_FIELDS}}))
-        return cls(as_t(payload["demo_rewards"]), as_t(payload["mi"]), as_t(payload["demo_latent"]), records)
+        return cls(as_t(payload["demo_rewards"]), as_t(payload["mi"]), as_t(payload["demo_latent"]), records,
+                   direction=payload.get("direction", "maximize"))

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from torchlatent.study.run_directory import RunDirectory
 
+DIRECTIONS = ("maximize", "minimize")  # what the user's rewards are: rewards to raise or costs to lower
 MAX_REWARD = 1e150  # beyond this the surrogate's squares overflow float64 (1e154 ** 2 > 1.8e308)
 FIXED_COLUMNS = ("method", "seed", "rollout", "phase", "reward")
 TAIL_COLUMNS = ("wall_time_s", "error", "state")
@@ -103,8 +104,23 @@ def read_history_csv(path) -> list[dict]:
     return rows
 
 
+def sign_of(direction: str) -> float:
+    """+1 for ``"maximize"``, -1 for ``"minimize"``: the method maximises ``sign * reward``."""
+    if direction not in DIRECTIONS:
+        raise ValueError(f"direction must be one of {', '.join(DIRECTIONS)}, got {direction!r}")
+    return 1.0 if direction == "maximize" else -1.0
+
+
+def best_value(values, direction: str = "maximize"):
+    """The best of ``values`` (the highest, or the lowest for ``"minimize"``); None for none."""
+    values = list(values)
+    if not values:
+        return None
+    return max(values) if direction == "maximize" else min(values)
+
+
 def summarise(rows: list[dict], demo_rewards: list[float], goals: dict, n_seed: int, method: str, seed: int,
-              metric_names: tuple[str, ...], checkpoints: tuple[int, ...] = (30,)) -> dict:
+              metric_names: tuple[str, ...], checkpoints: tuple[int, ...] = (30,), direction: str = "maximize") -> dict:
     """Best reward (and the best rollout's metrics), executions to reach each goal, failures.
 
     Args:
@@ -113,10 +129,14 @@ def summarise(rows: list[dict], demo_rewards: list[float], goals: dict, n_seed: 
             rollouts included) until the metric first falls below the threshold (None if never).
         n_seed: seed rollouts, for ``best_*_after_<k>_search`` (the best within n_seed + k) for each
             k of ``checkpoints`` that the run reached.
+        direction: ``"maximize"`` (the best reward is the highest) or ``"minimize"`` (the rewards
+            are costs: the best is the lowest); written into the summary.
     """
+    sign = sign_of(direction)
+
     def best_of(subset: list[dict]) -> dict:
         scored = [r for r in subset if r["reward"] is not None]  # a failed trial's reward is empty
-        return max(scored, key=lambda r: r["reward"]) if scored else {}
+        return max(scored, key=lambda r: sign * r["reward"]) if scored else {}
 
     best = best_of(rows)
     summary = {
@@ -126,7 +146,8 @@ def summarise(rows: list[dict], demo_rewards: list[float], goals: dict, n_seed: 
         "n_seed_rollouts": sum(r["phase"] == "seed" for r in rows),
         "n_failed_rollouts": sum(bool(r.get("failed")) for r in rows),
         "best_reward": best.get("reward"),
-        "best_demo_reward": max(demo_rewards) if demo_rewards else None,
+        "best_demo_reward": best_value(demo_rewards, direction),
+        "direction": direction,
     }
     for name in metric_names:
         summary[f"best_{name}"] = best.get(name)

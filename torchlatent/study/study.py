@@ -36,7 +36,7 @@ from torchlatent._checks import DTYPE, as_tensor, check_positive_int
 from torchlatent.methods import Method, Proposal, make_method, warm_start_method
 from torchlatent.primitives.demos import DemoSet
 from torchlatent.study.earlier_runs import read_earlier_runs, resolve_runs
-from torchlatent.study.records import MAX_REWARD, is_finite_number
+from torchlatent.study.records import DIRECTIONS, MAX_REWARD, is_finite_number, sign_of
 from torchlatent.study.run_directory import RunDirectoryError
 from torchlatent.study.storage import open_storage
 from torchlatent.tasks.base import jsonable_info
@@ -94,7 +94,9 @@ class Study:
         self.storage, self.spec, self.data, self.method = storage, spec, data, method
         self.trials: list[Trial] = []  # finished trials in the order they finished
         self.context = None if spec.get("context") is None else torch.tensor(spec["context"], dtype=DTYPE)
-        self._worst = float(data.rewards.min())
+        self.direction = spec.get("direction", "maximize")  # studies of earlier versions maximise
+        self.sign = sign_of(self.direction)  # the method maximises sign * reward
+        self._worst = float((self.sign * data.rewards).min())  # the method's worst score so far
         self._stale = False  # a write after a commit or an ask failed: catch up at the next session
         storage.attach(spec, len(data))
 
@@ -103,7 +105,7 @@ class Study:
     def create(cls, directory, demos, demo_rewards, method: str = "mi-gplvm", n_seed: int = 10, seed: int = 0,
                n_basis: int = 11, budget: int | None = None, metric_names=(), goals=None, demo_metrics=None,
                label: str | None = None, overwrite: bool = False, context=None, context_scale=None, warm_start=(),
-               via_points=None, **options) -> "Study":
+               via_points=None, direction: str = "maximize", **options) -> "Study":
         """Fit the method to the demonstrations and write a new study.
 
         Args:
@@ -122,14 +124,22 @@ class Study:
                 method (:mod:`torchlatent.bo.contextual`); needs ``context``. ``[]``: none.
             via_points: ``(t, y)`` (phases (K,), points (K, r)): the ProMP conditioned on passing
                 through them is the first trial (phase ``"hint"``).
+            direction: ``"maximize"`` (rewards, higher is better) or ``"minimize"`` (the
+                ``demo_rewards`` and told values are costs, lower is better). The method always
+                maximises; a cost is negated on its way in and nothing else is: trials, history.csv,
+                rollouts.jsonl, ``best_trial`` and the summaries hold the values as told. Kept in
+                study.json, so a reloaded study minimises too.
             options: the method's own options.
 
         Raises:
             ValueError: a method that cannot be warm-started, an earlier run of another DoF
                 layout or without a context, warm_start without a context.
         """
+        if direction not in DIRECTIONS:
+            raise ValueError(f"direction must be one of {', '.join(DIRECTIONS)}, got {direction!r}")
         data = DemoSet(demos, demo_rewards, n_basis)
-        instance = make_method(method, data.weights, data.rewards, seed=seed, n_seed=n_seed, **options)
+        instance = make_method(method, data.weights, sign_of(direction) * data.rewards, seed=seed, n_seed=n_seed,
+                               **options)
         if budget is not None:
             budget = check_positive_int(budget, "budget")
         context = None if context is None else as_tensor(context, "context", ndim=1)
@@ -142,7 +152,7 @@ class Study:
             here = torch.empty(0, dtype=DTYPE) if context is None else context
             warm_start_method(instance, read_earlier_runs(runs, n_basis, data.promp.n_dof, here, context_scale, first))
         spec = {"format": FORMAT, "method": method, "options": instance.options, "seed": seed, "n_seed": n_seed,
-                "n_basis": n_basis, "budget": budget, "metric_names": list(metric_names),
+                "n_basis": n_basis, "budget": budget, "direction": direction, "metric_names": list(metric_names),
                 "goals": {k: list(v) for k, v in (goals or {}).items()},
                 "labels": {"method": label or method, "seed": seed}, "created": time.time(),
                 "context": None if context is None else context.tolist(), "warm_start": runs,
@@ -160,6 +170,9 @@ class Study:
         writes nothing (a torn last line of rollouts.jsonl is then only skipped)."""
         storage = open_storage(directory)
         spec, (demos, rewards) = storage.read_study(FORMAT, SPEC_KEYS)
+        if spec.get("direction", "maximize") not in DIRECTIONS:
+            raise RunDirectoryError(f"{storage.path} study.json: direction must be one of {', '.join(DIRECTIONS)}, "
+                                    f"got {spec['direction']!r}; the run directory is damaged")
         study = cls(storage, spec, DemoSet(demos, rewards, spec["n_basis"]))
         if read_only:
             study._catch_up()
@@ -218,7 +231,8 @@ class Study:
 
     def fail(self, number: int, error: str) -> Trial:
         """Record a pending trial as failed: the method is told the worst reward seen so far
-        (demonstrations included), so that it moves away from that motion."""
+        (demonstrations included; the highest cost when minimising), so that it moves away from
+        that motion."""
         return self._finish(number, None, None, {"failed": True, "error": str(error)}, failed=True)
 
     def check_info(self, info: dict | None) -> dict:
@@ -250,7 +264,7 @@ class Study:
                                  f"got {tuple(executed.shape)}")
             if not torch.isfinite(executed).all():
                 raise ValueError("executed holds non-finite values")
-            trial.reward = self._worst if failed else reward
+            trial.reward = self.sign * self._worst if failed else reward
             trial.state, trial.executed, trial.info = ("failed" if failed else "complete"), executed, info
             trial.wall_time = time.time() - self.spec["created"]
             line = json.dumps(_entry(trial), allow_nan=False)
@@ -268,8 +282,9 @@ class Study:
         return trial
 
     def _apply(self, trial: Trial, proposal: Proposal) -> None:
-        self.method.tell([proposal], torch.tensor([trial.reward], dtype=DTYPE))
-        self._worst = min(self._worst, trial.reward)
+        score = self.sign * trial.reward  # what the method maximises
+        self.method.tell([proposal], torch.tensor([score], dtype=DTYPE))
+        self._worst = min(self._worst, score)
         self.trials.append(trial)
 
     # ------------------------------------------------------------------ views
@@ -280,9 +295,10 @@ class Study:
 
     @property
     def best_trial(self) -> Trial | None:
-        """The finished trial with the highest reward (None before the first)."""
+        """The finished trial with the highest reward, or the lowest for ``direction="minimize"``
+        (None before the first)."""
         done = [t for t in self.trials if t.state == "complete"]
-        return max(done, key=lambda t: t.reward) if done else None
+        return max(done, key=lambda t: self.sign * t.reward) if done else None
 
     @property
     def n_finished(self) -> int:
@@ -319,7 +335,7 @@ class Study:
 
     def _new_method(self) -> Method:
         spec = self.spec
-        return make_method(spec["method"], self.data.weights, self.data.rewards, seed=spec["seed"],
+        return make_method(spec["method"], self.data.weights, self.sign * self.data.rewards, seed=spec["seed"],
                            n_seed=spec["n_seed"], **spec["options"])
 
     def _catch_up(self, repair: bool = False) -> None:
@@ -327,7 +343,7 @@ class Study:
         with ``repair`` also the derived files (state after the last trial, history.csv)."""
         state, entries = self.storage.read(repair=repair)
         where = getattr(self.storage, "path", None) or "the study"
-        self.method, self.trials, self._worst = self._new_method(), [], float(self.data.rewards.min())
+        self.method, self.trials, self._worst = self._new_method(), [], float((self.sign * self.data.rewards).min())
         try:
             self.method.load_state_dict(state["method"])
         except Exception as err:  # a state of another method or a damaged one
@@ -337,7 +353,7 @@ class Study:
             trial = _trial_from_entry(entry, f"{where} rollouts.jsonl line {k + 1}")
             if k < state["n_finished"]:
                 self.trials.append(trial)
-                self._worst = min(self._worst, trial.reward)
+                self._worst = min(self._worst, self.sign * trial.reward)
                 continue
             proposal = self.method.pending.get(trial.number)  # told, but the state after it was not saved
             if proposal is None or not torch.equal(proposal.weights, trial.weights):
@@ -400,8 +416,9 @@ class Study:
 
     def __repr__(self) -> str:
         where = "in memory" if self.storage.path is None else str(self.storage.path)
+        direction = "" if self.direction == "maximize" else f", direction={self.direction!r}"
         return (f"Study({where}, method={self.spec['method']!r}, finished={self.n_finished}, "
-                f"pending={len(self.method.pending)}, budget={self.budget})")
+                f"pending={len(self.method.pending)}, budget={self.budget}{direction})")
 
 
 SPEC_KEYS = ("method", "options", "seed", "n_seed", "n_basis", "budget", "metric_names", "goals", "labels",
