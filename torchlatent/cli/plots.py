@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
+from matplotlib.ticker import MaxNLocator, ScalarFormatter  # noqa: E402
 
 from torchlatent.study.history import History  # noqa: E402
 from torchlatent.tasks.feeding_reward import neg_log10_score  # noqa: E402
@@ -66,7 +67,16 @@ def plot_latent(history: History, path: Path, surrogate=None, score=neg_log10_sc
                 label: str = "-log10(-R)") -> None:
     """2-D projections of the latent box: demos coloured by reward score, rollouts on top, and
     (given the run's :class:`BayesianOptimizer`) the surrogate's mean reward on the slice through the best
-    point as grey contours."""
+    point as grey contours (:func:`latent_figure`)."""
+    fig = latent_figure(history, surrogate, score, label)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def latent_figure(history: History, surrogate=None, score=neg_log10_score, label: str = "-log10(-R)"):
+    """The figure of :func:`plot_latent`: one panel per pair of latent axes (at most 3), then the
+    colour bars (demos' score; under each panel the surrogate's mean), whose ticks are few
+    (:func:`tidy_colorbar`) so that their labels never overlap."""
     X = history.demo_latent
     q = X.shape[1]
     pairs = [(i, j) for i in range(q) for j in range(i + 1, q)][:3] or [(0, 0)]
@@ -85,10 +95,22 @@ def plot_latent(history: History, path: Path, surrogate=None, score=neg_log10_sc
         ax.scatter(best[i], best[j], marker="*", c="tab:red", s=120, label="best")
         ax.set_xlabel(f"x{i}")
         ax.set_ylabel(f"x{j}")
-    fig.colorbar(sc, ax=axes[0].tolist(), label=f"{label} of demos")
+    tidy_colorbar(fig.colorbar(sc, ax=axes[0].tolist(), label=f"{label} of demos"), ticks=6)
     axes[0][0].legend(fontsize=7, loc="best")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return fig
+
+
+def tidy_colorbar(colorbar, ticks: int = 4):
+    """At most ``ticks`` + 1 ticks on ``colorbar``, at round values, with short labels: values
+    below 1e-3 or from 1e4 on are written once as a power of ten at the end of the bar and as
+    ``-2.4`` at the ticks (``-2.4e-05`` at each tick would overlap the next). A contour plot's
+    colour bar would otherwise get a tick, and a long label, at each of its levels."""
+    formatter = ScalarFormatter()
+    formatter.set_powerlimits((-3, 4))
+    colorbar.locator = MaxNLocator(nbins=ticks)
+    colorbar.formatter = formatter
+    colorbar.update_ticks()
+    return colorbar
 
 
 def _surrogate_slice(ax, surrogate, through: torch.Tensor, i: int, j: int, sign: float = 1.0, n: int = 40) -> None:
@@ -103,7 +125,7 @@ def _surrogate_slice(ax, surrogate, through: torch.Tensor, i: int, j: int, sign:
     mean, _ = surrogate.predict(grid)
     contours = ax.contourf(mesh_i.numpy(), mesh_j.numpy(), (sign * mean).reshape(n, n).numpy(), levels=12,
                            cmap="Greys_r" if sign > 0 else "Greys", alpha=0.5)
-    ax.figure.colorbar(contours, ax=ax, label="surrogate mean reward", location="bottom", shrink=0.8)
+    tidy_colorbar(ax.figure.colorbar(contours, ax=ax, label="surrogate mean reward", location="bottom", shrink=0.8))
 
 
 def plot_run(plots: Path, history: History, task, demos: torch.Tensor) -> list[Path]:
