@@ -401,3 +401,29 @@ def test_suggest_and_tell_executed_on_a_study_created_from_python(tmp_path, caps
     assert study.trials[0].executed.shape == (20, 3)
     with pytest.raises(ValueError, match="holds no run or study"):
         suggest_next(tmp_path)
+
+
+# ---------------------------------------------------------------------- 10: a config of an external study alone
+def test_an_external_study_config_without_the_feeding_keys(tmp_path, capsys):
+    demos, rewards = write_demos(tmp_path)
+    config = tmp_path / "robot.yaml"  # no bowl, space, robot, n_demos, ...: only what an external study needs
+    config.write_text(f"budget: 3\ntask:\n  name: external\n  demos: {demos}\n  demo_rewards: {rewards}\n"
+                      f"method: {{name: reps, n_seed: 3, n_basis: 5}}\noutput: {{dir: {tmp_path / 'robot'}}}\n")
+    run = tmp_path / "robot"
+    assert main(["study", str(config)]) == 0
+    assert Study.load(run, read_only=True).budget == 6 and len(Study.load(run, read_only=True).data) == 20
+    (run / "config.yaml").write_text(config.read_text())  # the run's own copy as short (an older one, by hand)
+    out = tmp_path / "next.csv"
+    number = ask(run, capsys, "--out", str(out))[0]
+    assert main(["tell", str(run), number, "-0.01", "--executed", str(out)]) == 0
+    for command in (["status", str(run)], ["plot", str(run)], ["suggest", str(run)]):
+        assert main(command) == 0
+    # the feeding task's keys mean nothing to an external study: a robot or ee of the user's is not checked
+    other = config.read_text().replace("  name: external\n", "  name: external\n  robot: my_arm.xml\n  ee: tool0\n"
+                                       "  keep_level: 7.0\n").replace(f"dir: {run}", f"dir: {tmp_path / 'other'}")
+    config.write_text(other)
+    assert main(["study", str(config)]) == 0
+    from torchlatent.cli.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match="task.robot' must be wam, panda or an existing MJCF"):
+        load_config(config, ["task.name=feeding"])

@@ -287,14 +287,8 @@ def validate(config: dict) -> None:
             raise ConfigError("config key 'task.demos' must be a file or directory of demonstrations for a custom task")
     if config["task"]["name"] == "gymnasium" and not config["task"]["env"]:
         raise ConfigError("config key 'task.env' must name the Gymnasium env of task.name 'gymnasium', e.g. Reacher-v5")
-    robot = config["task"]["robot"]
-    if robot not in ("wam", "panda") and not (robot.endswith(".xml") and Path(robot).is_file()):
-        raise ConfigError(f"config key 'task.robot' must be wam, panda or an existing MJCF .xml file, got {robot!r}")
-    if config["task"]["ee"] and robot in ("wam", "panda"):
-        raise ConfigError(f"config key 'task.ee' names the ee of a scene file; the shipped {robot} has its own")
-    if not 0 <= config["task"]["keep_level"] < math.pi:
-        raise ConfigError(f"config key 'task.keep_level' must be a tilt bound in [0, pi) radians (0: off), "
-                          f"got {config['task']['keep_level']!r}")
+    if config["task"]["name"] == "feeding":  # the feeding task's own keys: any other task ignores them
+        _validate_feeding(config["task"])
     bowl = config["task"]["bowl"]
     if len(bowl) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in bowl):
         raise ConfigError(f"config key 'task.bowl' must be [x, y, z] in metres, got {bowl!r}")
@@ -329,6 +323,17 @@ def validate(config: dict) -> None:
         raise ConfigError(f"config key 'sweep.address' needs sweep.backend=ray, got backend {sweep['backend']!r}")
     for name in sweep["variants"]:
         apply_variant(config, name)
+
+
+def _validate_feeding(task: dict) -> None:
+    robot = task["robot"]
+    if robot not in ("wam", "panda") and not (robot.endswith(".xml") and Path(robot).is_file()):
+        raise ConfigError(f"config key 'task.robot' must be wam, panda or an existing MJCF .xml file, got {robot!r}")
+    if task["ee"] and robot in ("wam", "panda"):
+        raise ConfigError(f"config key 'task.ee' names the ee of a scene file; the shipped {robot} has its own")
+    if not 0 <= task["keep_level"] < math.pi:
+        raise ConfigError(f"config key 'task.keep_level' must be a tilt bound in [0, pi) radians (0: off), "
+                          f"got {task['keep_level']!r}")
 
 
 VARIANT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
