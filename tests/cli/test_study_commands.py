@@ -264,7 +264,7 @@ def test_study_figure_is_over_executions_with_named_goals(tmp_path):
 
     demos = np.stack([np.stack([np.linspace(0, 1, 20) * (1 + 0.1 * k)] * 3, axis=1) for k in range(8)])
     study = Study.create(tmp_path / "s", demos, -np.linspace(0.1, 0.2, 8), method="reps", n_seed=3, n_basis=4,
-                         budget=6, metric_names=("distance_m",), goals={"1cm": ("distance_m", 0.01)})
+                         n_trials=6, metric_names=("distance_m",), goals={"1cm": ("distance_m", 0.01)})
     for reward, distance in [(-0.05, 0.03), (-0.01, 0.008), (-0.02, 0.02)]:
         study.tell(study.ask().number, reward, info={"distance_m": distance})
     study.fail(study.ask().number, "e-stop")
@@ -377,7 +377,7 @@ def test_suggest_and_tell_executed_on_a_study_created_from_python(tmp_path, caps
 
     demos = np.stack([np.stack([np.linspace(0, 1, 20) * (1 + 0.1 * k)] * 3, axis=1) for k in range(8)])
     run = tmp_path / "py"
-    Study.create(run, demos, -np.linspace(0.1, 0.2, 8), method="reps", n_basis=4, budget=4,
+    Study.create(run, demos, -np.linspace(0.1, 0.2, 8), method="reps", n_basis=4, n_trials=4,
                  metric_names=("distance_m",))
     assert not (run / "config.yaml").exists()
     capsys.readouterr()

@@ -40,8 +40,8 @@ def test_study_snippet(tmp_path, monkeypatch):
 
     demos = load_demonstrations("my_demos.npy")  # (N, T, r)
     study = Study.create("runs/robot", demos, np.load("my_demo_rewards.npy"),
-                         method="mi-gplvm", n_seed=3, seed=0, budget=6, n_basis=5, latent_dim=2)
-    while study.n_finished < study.budget:
+                         method="mi-gplvm", n_seed=3, seed=0, n_trials=6, n_basis=5, latent_dim=2)
+    while study.n_finished < study.n_trials:
         trial = study.ask()  # .number, .trajectory (T, r), .phase
         try:
             executed, reward = execute(trial.trajectory)

@@ -42,7 +42,7 @@ def drive(study, task, costs: bool, n: int = 5):
 def test_minimising_costs_is_maximising_their_negatives(tmp_path, reach, method):
     task, demos, rewards = reach
     options = {"latent_dim": 2} if method == "mi-gplvm" else {"batch": 3}
-    common = dict(method=method, n_seed=3, n_basis=5, budget=8, seed=0, **options)
+    common = dict(method=method, n_seed=3, n_basis=5, n_trials=8, seed=0, **options)
     up = Study.create(tmp_path / "up", demos, rewards, **common)
     down = Study.create(tmp_path / "down", demos, -rewards, direction="minimize", **common)
     drive(up, task, costs=False)

@@ -30,7 +30,7 @@ def reach():
 def new_study(path, reach, method="mi-gplvm", **options):
     _, demos, rewards = reach
     options = {"latent_dim": 2, **options} if method in ("mi-gplvm", "gplvm") else options
-    return Study.create(path, demos, rewards, method=method, n_seed=3, seed=0, budget=8, n_basis=5, **options)
+    return Study.create(path, demos, rewards, method=method, n_seed=3, seed=0, n_trials=8, n_basis=5, **options)
 
 
 def test_ask_tell_fail_and_reload(tmp_path, reach):
@@ -230,3 +230,25 @@ def test_a_batch_larger_than_the_seed_trials_left_hands_out_the_seeds_first(tmp_
     batch = Study.load(tmp_path / "s").ask(5)  # two rewards in: the pending seed, then search trials
     assert [(t.number, t.phase) for t in batch] == [(2, "seed"), (3, "search"), (4, "search"), (5, "search"),
                                                    (6, "search")]
+
+
+def test_n_trials_search_budget_and_the_old_budget_keyword(tmp_path, reach):
+    _, demos, rewards = reach
+    common = dict(method="reps", n_seed=3, n_basis=5)
+    counted = [Study.create(tmp_path / "all", demos, rewards, n_trials=8, **common),
+               Study.create(tmp_path / "search", demos, rewards, search_budget=5, **common)]
+    with pytest.warns(DeprecationWarning, match=r"budget=\.\.\.\) counts all trials, seed trials included; it is "
+                                                 "named n_trials now"):
+        counted.append(Study.create(tmp_path / "old", demos, rewards, budget=8, **common))
+    for study in counted:
+        again = Study.load(study.storage.path, read_only=True)
+        assert (again.n_trials, again.budget, again.search_budget) == (8, 8, 5)  # study.json as before: "budget": 8
+    assert Study.create(None, demos, rewards, **common).search_budget is None
+    with pytest.raises(ValueError, match="give one of n_trials .* got n_trials and budget"):
+        Study.create(tmp_path / "x", demos, rewards, n_trials=8, budget=8, **common)
+    with pytest.raises(ValueError, match="search_budget must be >= 0"):
+        Study.create(tmp_path / "x", demos, rewards, search_budget=-1, **common)
+    from torchlatent.study.export import study_summary
+
+    summary = study_summary(counted[1])
+    assert (summary["n_trials"], summary["search_budget"], summary["budget"]) == (8, 5, 8)

@@ -372,7 +372,7 @@ def _new_study(run: RunDirectory, config: dict, task, demos: torch.Tensor, exter
     via = via_points_of(task, demos) if config["via_point_hint"] else None
     try:
         study = Study.create(run, demos, rewards, method=m["name"], n_seed=m["n_seed"], seed=config["seed"],
-                             n_basis=m["n_basis"], budget=m["n_seed"] + config["budget"], metric_names=names,
+                             n_basis=m["n_basis"], search_budget=config["budget"], metric_names=names,
                              goals=goals, demo_metrics=metrics, context=context, context_scale=scale,
                              warm_start=config["warm_start"], via_points=via, direction=config["direction"],
                              **method_options(config))

@@ -127,7 +127,7 @@ def _open_study(task, demos, method, n_seed, seed, storage, n_basis, total, demo
     context = context_of(task)
     scale = None if context is None else context_scale_of(task, context)
     return Study.create(storage, trajectories, demo_rewards, method=method, n_seed=n_seed, seed=seed,
-                        n_basis=n_basis, budget=total, metric_names=metric_names(task), goals=goals_of(task),
+                        n_basis=n_basis, n_trials=total, metric_names=metric_names(task), goals=goals_of(task),
                         demo_metrics=demo_metrics, label=label, overwrite=overwrite, context=context,
                         context_scale=scale, warm_start=warm_start,
                         via_points=via_points_of(task, trajectories) if via_point_hint else None,

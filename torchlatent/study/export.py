@@ -75,6 +75,7 @@ def study_summary(study) -> dict:
                         checkpoints, study.direction)
     best = study.best_trial
     summary.update({"best_trial": None if best is None else best.number, "budget": spec["budget"],
+                    "n_trials": spec["budget"], "search_budget": search,
                     "pending": [t.number for t in study.pending],
                     "wall_time_s": max((t.wall_time for t in study.trials), default=0.0)})
     return summary

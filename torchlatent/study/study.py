@@ -105,7 +105,8 @@ class Study:
     def create(cls, directory, demos, demo_rewards, method: str = "mi-gplvm", n_seed: int = 10, seed: int = 0,
                n_basis: int = 11, budget: int | None = None, metric_names=(), goals=None, demo_metrics=None,
                label: str | None = None, overwrite: bool = False, context=None, context_scale=None, warm_start=(),
-               via_points=None, direction: str = "maximize", **options) -> "Study":
+               via_points=None, direction: str = "maximize", n_trials: int | None = None,
+               search_budget: int | None = None, **options) -> "Study":
         """Fit the method to the demonstrations and write a new study.
 
         Args:
@@ -113,7 +114,13 @@ class Study:
                 storage (:mod:`torchlatent.study.storage`), or None for a study in memory.
             demos: (N, T, r) demonstrations; demo_rewards: (N,) their rewards.
             method: a registered method name (:func:`torchlatent.methods.base.registry`).
-            budget: total trials (seed trials included) after which ``ask`` refuses; None: no end.
+            n_trials: all trials (seed trials included) after which ``ask`` refuses; None (and no
+                ``search_budget``): no end.
+            search_budget: or the search trials after the ``n_seed`` seed trials (then ``n_trials``
+                = ``n_seed + search_budget``), what the config key ``budget``, ``optimize(budget=)``
+                and ``torchlatent study RUN --budget N`` count.
+            budget: the old name of ``n_trials`` (all trials), still accepted with a
+                DeprecationWarning; give at most one of ``n_trials``, ``search_budget``, ``budget``.
             metric_names, goals, demo_metrics: the task's metrics (:func:`torchlatent.tasks.base.metric_names`),
                 goals and the demos' metric values, for history.csv and summaries.
             label: the method column of history.csv (default: the method name).
@@ -140,8 +147,7 @@ class Study:
         data = DemoSet(demos, demo_rewards, n_basis)
         instance = make_method(method, data.weights, sign_of(direction) * data.rewards, seed=seed, n_seed=n_seed,
                                **options)
-        if budget is not None:
-            budget = check_positive_int(budget, "budget")
+        budget = _n_trials(n_trials, search_budget, budget, n_seed)
         context = None if context is None else as_tensor(context, "context", ndim=1)
         storage = open_storage(directory)
         runs = resolve_runs(warm_start, own=storage.path)
@@ -305,8 +311,20 @@ class Study:
         return len(self.trials)
 
     @property
-    def budget(self) -> int | None:
+    def n_trials(self) -> int | None:
+        """All trials (seed trials included) after which ``ask`` refuses; None: no end."""
         return self.spec["budget"]
+
+    @property
+    def budget(self) -> int | None:
+        """The same as :attr:`n_trials` (all trials), kept for existing code; study.json keeps it
+        under this name."""
+        return self.spec["budget"]
+
+    @property
+    def search_budget(self) -> int | None:
+        """The trials after the ``n_seed`` seed trials (what the config key ``budget`` counts)."""
+        return None if self.spec["budget"] is None else self.spec["budget"] - self.spec["n_seed"]
 
     def peek(self) -> Trial | None:
         """The trial ``ask`` would return next, computed without writing anything (None when the
@@ -423,6 +441,25 @@ class Study:
 
 SPEC_KEYS = ("method", "options", "seed", "n_seed", "n_basis", "budget", "metric_names", "goals", "labels",
              "created")
+
+
+def _n_trials(n_trials, search_budget, budget, n_seed: int) -> int | None:
+    """All trials of a new study from the one of ``n_trials``, ``search_budget`` (after the
+    ``n_seed`` seed trials) and ``budget`` (the old name of ``n_trials``) that is given."""
+    given = [name for name, value in (("n_trials", n_trials), ("search_budget", search_budget), ("budget", budget))
+             if value is not None]
+    if len(given) > 1:
+        raise ValueError(f"give one of n_trials (all trials) and search_budget (after the seed trials), got "
+                         f"{' and '.join(given)} (budget is the old name of n_trials)")
+    if budget is not None:
+        warnings.warn("Study.create(budget=...) counts all trials, seed trials included; it is named n_trials now "
+                      "(search_budget=... counts the search trials alone, as the config key budget does)",
+                      DeprecationWarning, stacklevel=3)
+        return check_positive_int(budget, "budget")
+    if search_budget is not None:
+        return check_positive_int(n_seed + check_positive_int(search_budget, "search_budget", minimum=0),
+                                  "n_seed + search_budget")
+    return None if n_trials is None else check_positive_int(n_trials, "n_trials")
 
 
 def _within(n: int, limit: int | None) -> int:
