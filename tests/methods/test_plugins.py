@@ -30,7 +30,15 @@ class {cls}(REPS):
 TINY = ["budget=3", "task.n_demos=12", "method.n_seed=3", "output.plots=false", "--quiet"]
 
 
-def test_a_method_registered_in_the_users_module_runs_from_yaml_and_the_cli(tmp_path, monkeypatch):
+@pytest.fixture
+def own_registry(monkeypatch):
+    """The method registry as it is, restored after the test (a method it registers is gone then)."""
+    import torchlatent.methods as methods
+
+    monkeypatch.setattr(methods, "_REGISTRY", dict(methods._REGISTRY))
+
+
+def test_a_method_registered_in_the_users_module_runs_from_yaml_and_the_cli(tmp_path, monkeypatch, own_registry):
     (tmp_path / "user_methods_a.py").write_text("import torchlatent\n" + PLUGIN.format(cls="MyReps", name="my-reps")
                                                 + "\ntorchlatent.register(MyReps)\n")
     monkeypatch.syspath_prepend(str(tmp_path))
