@@ -17,6 +17,9 @@ problem's headline figure and by how much it beats the runner-up. Headline figur
   feeding (E*)    median executions to 3 mm (lower), then the median best after 100 (mm)
   new-bowl        median executions to 3 mm of the warm-started runs (lower)
 Writes <out>.md and <out>.json (medians that are infinite, never reached, are null there).
+``--keep FILE`` (default: the <out>.json already there) keeps the rows of FILE whose runs are not
+under the root (run directories are not committed; a machine that re-runs one method keeps the
+others' figures); such rows are marked "(kept)" in the tables. ``--keep none`` keeps nothing.
 """
 
 from __future__ import annotations
@@ -112,11 +115,27 @@ def new_bowl_rows(root: Path) -> dict[str, dict]:
     return rows
 
 
-def report(root: Path) -> tuple[str, dict]:
-    """The Markdown table and its data."""
+def _loose(value):
+    """The inverse of :func:`_strict`: None (never reached) back to infinity."""
+    if isinstance(value, dict):
+        return {k: _loose(v) for k, v in value.items()}
+    return math.inf if value is None else value
+
+
+def keep_rows(data: dict, kept: dict) -> None:
+    """Add to ``data`` every (problem, method) row of ``kept`` (an earlier report's JSON) that
+    ``data`` lacks, marked ``kept``."""
+    for name, entry in kept.items():
+        target = data.setdefault(name, {"kind": entry["kind"], "methods": {}})
+        for method, row in entry["methods"].items():
+            if method not in target["methods"]:
+                target["methods"][method] = {**_loose(row), "kept": True}
+
+
+def report(root: Path, kept: dict | None = None) -> tuple[str, dict]:
+    """The Markdown table and its data (with the rows of ``kept`` that the runs lack)."""
     data, lines = {}, []
-    problems = sorted((p for p in root.iterdir() if p.is_dir() and p.name != "new-bowl"),
-                      key=lambda p: ("VREn".index(p.name[0]) if p.name[0] in "VREn" else 9, p.name))
+    problems = [p for p in root.iterdir() if p.is_dir() and p.name != "new-bowl"] if root.is_dir() else []
     for problem in problems:
         try:
             groups = collect(problem)
@@ -127,8 +146,12 @@ def report(root: Path) -> tuple[str, dict]:
     new = new_bowl_rows(root) if (root / "new-bowl").is_dir() else {}
     if new:
         data["new-bowl"] = {"kind": "new-bowl", "methods": new}
+    keep_rows(data, kept or {})
+    order = "VREn"
+    data = dict(sorted(data.items(), key=lambda e: (order.index(e[0][0]) if e[0][0] in order else 9, e[0])))
     for name, entry in data.items():
         kind, rows = entry["kind"], entry["methods"]
+        label = {m: f"{m} (kept)" if r.get("kept") else m for m, r in rows.items()}
         ranked = sorted(rows, key=lambda m: headline(kind, rows[m]))
         entry["best"] = ranked[0]
         entry["margin"] = margin(kind, rows[ranked[0]], rows[ranked[1]]) if len(ranked) > 1 else "only method run"
@@ -136,23 +159,23 @@ def report(root: Path) -> tuple[str, dict]:
         if kind == "via-point":
             lines += ["| method | runs | median best after 30 (mm) | runs <= 0.2 mm | median executions to 1 mm |",
                       "|---|---|---|---|---|"]
-            lines += [f"| {m} | {r['runs']} | {r['best_mm']:.3f} | {r['le_0.2mm']}/{r['runs']} | {r['to_1mm']:g} |"
-                      for m, r in rows.items()]
+            lines += [f"| {label[m]} | {r['runs']} | {r['best_mm']:.3f} | {r['le_0.2mm']}/{r['runs']} | "
+                      f"{r['to_1mm']:g} |" for m, r in rows.items()]
         elif kind == "reach":
             lines += ["| method | runs | runs within 1 mm in 60 | median best after 60 (mm) | "
                       "median executions to 1 mm |",
                       "|---|---|---|---|---|"]
-            lines += [f"| {m} | {r['runs']} | {r['within_1mm']}/{r['runs']} | {r['best_mm']:.2f} | {r['to_1mm']:g} |"
-                      for m, r in rows.items()]
+            lines += [f"| {label[m]} | {r['runs']} | {r['within_1mm']}/{r['runs']} | {r['best_mm']:.2f} | "
+                      f"{r['to_1mm']:g} |" for m, r in rows.items()]
         elif kind == "feeding":
             lines += ["| method | runs | median executions to 1 cm | to 3 mm | median best after 50 (mm) | "
                       "median best after 100 (mm) |", "|---|---|---|---|---|---|"]
-            lines += [f"| {m} | {r['runs']} | {r['to_1cm']:g} | {r['to_3mm']:g} | {r['best_50_mm']:.2f} | "
+            lines += [f"| {label[m]} | {r['runs']} | {r['to_1cm']:g} | {r['to_3mm']:g} | {r['best_50_mm']:.2f} | "
                       f"{r['best_mm']:.2f} |" for m, r in rows.items()]
         else:
             lines += ["| method | runs (scratch / warm) | scratch: executions to 1 cm / 3 mm | warm: to 1 cm / 3 mm |",
                       "|---|---|---|---|"]
-            lines += [f"| {m} | {r['scratch_runs']} / {r['warm_runs']} | {r['scratch_to_1cm']:g} / "
+            lines += [f"| {label[m]} | {r['scratch_runs']} / {r['warm_runs']} | {r['scratch_to_1cm']:g} / "
                       f"{r['scratch_to_3mm']:g} | {r['warm_to_1cm']:g} / {r['warm_to_3mm']:g} |"
                       for m, r in rows.items()]
         lines += ["", f"Best: **{entry['best']}**, {entry['margin']}.", ""]
@@ -214,12 +237,16 @@ def main():
     p = sub.add_parser("report")
     p.add_argument("root", type=Path, nargs="?", default=Path("runs/leaderboard"))
     p.add_argument("--out", type=Path, default=HERE / "results" / "leaderboard")
+    p.add_argument("--keep", default="", help="an earlier report's JSON whose rows the runs lack (default: "
+                   "<out>.json; 'none': keep nothing)")
     args = parser.parse_args()
     if args.command == "run":
         split = lambda s: [x for x in s.split(",") if x] or None
         run(args.config, split(args.problems), split(args.methods))
     else:
-        text, data = report(args.root)
+        keep = Path(args.keep) if args.keep else args.out.with_suffix(".json")
+        kept = json.loads(keep.read_text()) if args.keep != "none" and keep.is_file() else {}
+        text, data = report(args.root, kept)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.with_suffix(".md").write_text(text + "\n")
         args.out.with_suffix(".json").write_text(json.dumps(_strict(data), indent=1, allow_nan=False) + "\n")

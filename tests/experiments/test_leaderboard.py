@@ -1,0 +1,34 @@
+"""The leaderboard report of experiments/leaderboard.py: figures of run directories, kept rows."""
+
+import json
+import math
+
+import pytest
+from leaderboard import headline, keep_rows, report
+
+STORED = {"V1": {"kind": "via-point", "methods": {
+    "bo-full": {"runs": 10, "executions": 30, "best_mm": 0.1, "le_0.2mm": 8, "to_1mm": 3.0},
+    "mi-gplvm": {"runs": 10, "executions": 30, "best_mm": 2.1, "le_0.2mm": 0, "to_1mm": None}}}}
+
+
+def test_kept_rows_fill_what_the_runs_lack_and_are_marked(tmp_path):
+    text, data = report(tmp_path, STORED)
+    rows = data["V1"]["methods"]
+    assert rows["mi-gplvm"]["kept"] and math.isinf(rows["mi-gplvm"]["to_1mm"])  # null = never reached
+    assert data["V1"]["best"] == "bo-full" and data["V1"]["margin"].startswith("21.00x closer")
+    assert "| bo-full (kept) | 10 | 0.100 | 8/10 | 3 |" in text
+
+
+def test_a_row_of_the_runs_wins_over_a_kept_row():
+    data = {"V1": {"kind": "via-point", "methods": {"bo-full": {"runs": 3, "best_mm": 0.5}}}}
+    keep_rows(data, json.loads(json.dumps(STORED)))
+    assert data["V1"]["methods"]["bo-full"] == {"runs": 3, "best_mm": 0.5}
+    assert data["V1"]["methods"]["mi-gplvm"]["kept"] is True
+
+
+@pytest.mark.parametrize("kind, better, worse", [
+    ("via-point", {"best_mm": 0.1}, {"best_mm": 0.2}),
+    ("reach", {"within_1mm": 8, "best_mm": 0.9}, {"within_1mm": 2, "best_mm": 0.1}),
+    ("feeding", {"to_3mm": 30, "best_mm": 1.0}, {"to_3mm": 40, "best_mm": 0.5})])
+def test_headline_orders_by_the_kind_s_figure(kind, better, worse):
+    assert headline(kind, better) < headline(kind, worse)
