@@ -32,7 +32,15 @@ VARIANTS = {
     "handover-stall8": {"design": "handover", "stall": 8},
     "handover-L0.2": {"design": "handover", "full_length_init": 0.2},
     "grow-dims8": {"design": "grow", "grow_dims": 8},
+    "portfolio-s1": {"design": "portfolio", "stall": 1},
+    "portfolio-s2": {"design": "portfolio", "stall": 2},
+    "portfolio-m0.5-L1.6": {"design": "portfolio", "stall": 1, "full_margin": 0.5, "full_length_init": 1.6},
+    "portfolio-m0-L1.6": {"design": "portfolio", "stall": 1, "full_margin": 0.0, "full_length_init": 1.6},
+    "portfolio-m0": {"design": "portfolio", "stall": 1, "full_margin": 0.0},
+    "portfolio-m0-ts": {"design": "portfolio", "allocation": "thompson", "full_margin": 0.0},
+    "portfolio-m0-raw": {"design": "portfolio", "stall": 1, "full_margin": 0.0, "reward_transform": "none"},
 }
+PEERS = ("bo-full", "mi-gplvm-adaptive", "reps", "turbo-full", "cmaes")  # run with their defaults as references
 
 
 def problem(name: str):
@@ -69,8 +77,12 @@ def main():
                 if (name, variant, seed) in done:
                     continue
                 start = time.time()
-                history = optimize(task, demos, method="mi-gplvm-hybrid", budget=budget, n_seed=n_seed, seed=seed,
-                                   progress=False, **options, **VARIANTS[variant])
+                if variant in PEERS:
+                    method, chosen = variant, {k: v for k, v in options.items() if variant.startswith("mi-gplvm")}
+                else:
+                    method, chosen = "mi-gplvm-hybrid", {**options, **VARIANTS[variant]}
+                history = optimize(task, demos, method=method, budget=budget, n_seed=n_seed, seed=seed,
+                                   progress=False, **chosen)
                 d = [r.info["distance_m"] for r in history.records]
                 entry = {"problem": name, "variant": variant, "seed": seed, "distances": d,
                          "best_mm": 1000 * min(d), "wall_s": time.time() - start}

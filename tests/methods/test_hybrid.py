@@ -106,14 +106,53 @@ def test_grow_adds_residual_coordinates_at_each_stall(setting):
     assert method.surrogate.train_X.shape == (10, 2 + D)  # every observation carried into the new space
 
 
-@pytest.mark.parametrize("design", ["handover", "grow"])
+def test_portfolio_switches_arms_at_each_stall_and_both_keep_every_observation(setting):
+    task, data = setting
+    method = build(data, seed=1, design="portfolio", stall=1)
+    drive(method, task, data, 4)
+    stages = []
+    for reward in [-10.0, -10.0, -10.0, -1e-9, -10.0]:
+        [p] = method.ask()
+        if method.stage == "latent":  # on the decoded manifold, inside the latent box
+            assert p.point.shape == (2,) and _in_demo_box(method, p) and _decoded(method, p)
+        else:  # the full arm: weights in demo units inside the widened demo box
+            assert torch.allclose(method.full_mean + method.full_scale * p.point, p.weights)
+            assert ((p.point >= method.full.bounds[0] - 1e-9) & (p.point <= method.full.bounds[1] + 1e-9)).all()
+        stages.append(method.stage)
+        method.tell([p], [reward])
+    # a failure hands the next batch to the other arm; the improvement (-1e-9) keeps the full arm
+    assert stages == ["latent", "full", "latent", "full", "full"] and method.n_stalls == 4 and method.stage == "latent"
+    n = method.obs_W.shape[0]
+    assert method.surrogate.train_X.shape[0] == method.full.train_X.shape[0] == n == 9
+
+
+DESIGNS = {"handover": {"design": "handover"}, "grow": {"design": "grow"}, "portfolio": {"design": "portfolio"},
+           "thompson": {"design": "portfolio", "allocation": "thompson"}}
+
+
+def test_thompson_allocation_credits_each_arm_with_its_own_batches(setting):
+    task, data = setting
+    method = build(data, seed=2, design="portfolio", allocation="thompson")
+    drive(method, task, data, 4)
+    assert method.arm_record.sum() == 0  # seed trials credit no arm
+    arms = []
+    for _ in range(8):
+        [p] = method.ask()
+        arms.append(method.stage)
+        method.tell([p], [-10.0])  # a failure of the arm that proposed
+    failures = method.arm_record[:, 1].tolist()
+    assert failures == [arms.count("latent"), arms.count("full")] and method.arm_record[:, 0].sum() == 0
+    assert method.n_stalls == 0  # Thompson sampling has no stall rule
+
+
+@pytest.mark.parametrize("design", DESIGNS)
 def test_state_round_trip_after_a_stall_continues_exactly(setting, design):
     task, data = setting
-    kwargs = dict(seed=4, design=design, stall=2)
+    kwargs = dict(seed=4, stall=2, **DESIGNS[design])
     reference = drive(build(data, **kwargs), task, data, 14, batch=2)
     first = build(data, **kwargs)
     head = drive(first, task, data, 10, batch=2) + first.ask(2)  # pending proposals travel with the state
-    assert first.n_stalls >= 1  # the state is taken after a hand-over / growth
+    assert first.n_stalls >= 1 or first.full is not None  # the state is taken after a hand-over / growth
     buffer = io.BytesIO()
     torch.save(first.state_dict(), buffer)
     buffer.seek(0)
@@ -135,19 +174,19 @@ from torchlatent.tasks import PointReachTask
 task = PointReachTask(target=(0.5, 0.0, -0.03))
 data = DemoSet.from_task(PointReachTask(), PointReachTask().demonstrations(16, n_steps=40, seed=0), n_basis=5)
 m = make_method("mi-gplvm-hybrid", data.weights, data.rewards, seed=5, n_seed=4, latent_dim=2, refit_every=3,
-                refit_iter=10, stall=2, design="DESIGN")
+                refit_iter=10, stall=2, **OPTIONS)
 out = []
 for _ in range(12):
     [p] = m.ask()
     m.tell([p], [task.rollout(data.promp.trajectory(p.weights, data.n_steps)).reward])
     out.append(p.weights.tolist())
-print(m.n_stalls, hashlib.sha256(json.dumps(out).encode()).hexdigest())
+print(m.n_stalls + (m.full is not None), hashlib.sha256(json.dumps(out).encode()).hexdigest())
 """
 
 
-@pytest.mark.parametrize("design", ["handover", "grow"])
+@pytest.mark.parametrize("design", DESIGNS)
 def test_same_seed_same_proposals_across_processes(design):
-    script = SCRIPT.replace("DESIGN", design)
+    script = SCRIPT.replace("OPTIONS", repr(DESIGNS[design]))
     outputs = {subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
                for _ in range(2)}
     assert len(outputs) == 1 and int(outputs.pop().split()[0]) >= 1
@@ -155,7 +194,8 @@ def test_same_seed_same_proposals_across_processes(design):
 
 def test_options_are_checked():
     W, R = torch.randn(10, 6, dtype=torch.float64), torch.randn(10, dtype=torch.float64)
-    for options, name in [({"design": "portfolio"}, "design"), ({"stall": 0}, "stall"),
+    for options, name in [({"design": "bandit"}, "design"), ({"allocation": "ucb"}, "allocation"),
+                          ({"full_refit_every": 0}, "full_refit_every"), ({"stall": 0}, "stall"),
                           ({"full_margin": -0.1}, "full_margin"), ({"full_length_init": 2.0}, "full_length_init"),
                           ({"full_failure_tolerance": 0}, "full_failure_tolerance"), ({"grow_dims": 0}, "grow_dims"),
                           ({"context_prior": "fixed"}, "context_prior"), ({"stall": 2.5}, "stall"),

@@ -30,6 +30,16 @@ few growths. Each growth refits the embedding and carries every observation and 
 into the new coordinates (:meth:`AdaptiveMIGPLVM.refit`); the trust region restarts in the new
 dimension.
 
+``portfolio``: both searches stay, and the executions go to one or the other by a
+win-stay, lose-shift rule (the two-armed bandit strategy of Robbins, "Some aspects of the
+sequential design of experiments", Bull. AMS 1952): the arm that proposed keeps proposing while
+its batches improve R*, and ``stall`` batches without improvement hand the next batch to the
+other arm. The latent arm is the adaptive search above, told every observation (a full-space
+rollout enters at its projection, and the rank-weighted refits pull the manifold toward the
+good ones); the full arm is the hand-over's trust-region GP-UCB in demo units, fitted to every
+observation, and started at the first switch. On the manifold the latent arm keeps winning and
+keeps the executions; off it the full arm does.
+
 Warm start (``context_prior``): ``seen`` (default) sets the context kernel's length scale so that
 its LogNormal(0, 1) prior (in units of the scale) has its mode exp(-1) scale at the largest
 distance between the new context and the earlier ones: the contexts seen are one prior length
@@ -47,9 +57,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
 from torchlatent._checks import DTYPE
+from torchlatent.bo import optimizer_from_state_dict
 from torchlatent.bo.contextual import ContextualOptimizer
 from torchlatent.bo.optimizer import BayesianOptimizer
 from torchlatent.bo.trust_region import TrustRegion, lengthscales_of
@@ -58,9 +70,11 @@ from torchlatent.methods.base import Proposal
 from torchlatent.methods.options import Option
 from torchlatent.methods.warm_start import WarmStart
 
-DESIGNS = ("handover", "grow")
+DESIGNS = ("handover", "grow", "portfolio")
 CONTEXT_PRIORS = ("seen", "task")
-STAGES = ("latent", "full")
+ALLOCATIONS = ("switch", "thompson")
+ARMS = ("latent", "full")
+STAGES = ("latent", "full")  # the arm that proposes the next search batch
 
 
 def seen_context_scale(contexts: torch.Tensor, context: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
@@ -87,12 +101,18 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     name = "mi-gplvm-hybrid"
     OPTIONS = {
         **AdaptiveMIGPLVM.OPTIONS,
-        "design": Option("handover", "at a stall: hand over to the full weight space, or grow a residual subspace",
+        "design": Option("handover", "at a stall: hand over to the full weight space, grow a residual subspace, or "
+                                     "switch between the latent and the full-space search (portfolio)",
                          choices=DESIGNS),
-        "stall": Option(5, "told search batches without improvement that make a stall", low=1),
+        "stall": Option(5, "told search batches without improvement that make a stall (portfolio: that switch arms)",
+                        low=1),
         "full_margin": Option(1.0, "full-space domain beyond the demos' box, in box widths", low=0.0),
         "full_length_init": Option(0.4, "first side of the full-space trust region", low=0.5**7, high=1.6),
         "full_failure_tolerance": Option(4, "failures before the full-space trust region halves", low=1),
+        "full_refit_every": Option(1, "full-space surrogate hyperparameters fitted afresh every k observations "
+                                      "(warm-started fits in between)", low=1),
+        "allocation": Option("switch", "portfolio: win-stay lose-shift after `stall` failures, or Thompson "
+                                       "sampling of each arm's Beta success rate", choices=ALLOCATIONS),
         "grow_dims": Option(4, "a growth takes P to 2 P + grow_dims", low=1),
         "context_prior": Option("seen", "warm start: context scale from the contexts seen, or the task's",
                                 choices=CONTEXT_PRIORS),
@@ -109,6 +129,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.n_stalls = 0  # stalls so far (hand-overs or growths)
         self.full: BayesianOptimizer | None = None
         self.full_region: TrustRegion | None = None
+        self.full_arm: set[int] = set()  # ids of pending proposals made by the full-space arm
+        self.arm_record = torch.zeros(2, 2, dtype=torch.long)  # [arm, (successes, failures)], ARMS order
 
     @classmethod
     def check_ranges(cls, options: dict) -> None:
@@ -157,8 +179,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         """Search points (M, D) of the full stage: weights W (M, D) in demo units."""
         return (W - self.full_mean) / self.full_scale
 
-    def _hand_over(self) -> None:
-        """Start the full-space stage: domain, surrogate with every observation, trust region."""
+    def _start_full(self) -> None:
+        """The full-space surrogate with every observation so far, its domain and trust region."""
         U = self.full_points(self.demo_weights)
         low, high = U.min(0).values, U.max(0).values
         margin = self.options["full_margin"] * (high - low)
@@ -170,16 +192,16 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         o = self.options
         if self.earlier is None:
             self.full = BayesianOptimizer(domain, kappa=o["kappa"], seed=self.seed, num_restarts=4, raw_samples=512,
-                                          refit_every=o["surrogate_refit_every"])
+                                          refit_every=o["full_refit_every"])
         else:
             e = self.earlier
             self.full = ContextualOptimizer(domain, e.context, e.context_scale, kappa=o["kappa"], seed=self.seed,
                                             num_restarts=4, raw_samples=512)
             self.full.observe(self.full_points(e.weights), self.target(e.rewards), e.contexts)
-        self.full.observe(own, self.target(self.obs_R))
+        if own.shape[0]:
+            self.full.observe(own, self.target(self.obs_R))
         self.full_region = TrustRegion(domain.shape[1], length_init=o["full_length_init"],
                                        failure_tolerance=o["full_failure_tolerance"])
-        self.stage = "full"
 
     def _full_box(self) -> torch.Tensor:
         """(2, D) trust region of the full stage around the incumbent, in demo units."""
@@ -189,47 +211,82 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         return low + width * self.full_region.box(((incumbent - low) / width).clamp(0, 1), lengthscales_of(model))
 
     # ------------------------------------------------------------------ protocol
+    def _draw_arm(self) -> str:
+        """Thompson sampling: the arm whose Beta(1 + successes, 1 + failures) draw is larger."""
+        rng = np.random.default_rng([self.seed, self.n_proposed])
+        successes, failures = self.arm_record.unbind(1)
+        draws = rng.beta(1 + successes.numpy(), 1 + failures.numpy())
+        return ARMS[int(draws.argmax())]
+
     def _propose(self, n: int, pending: list[Proposal]):
+        thompson = self.options["design"] == "portfolio" and self.options["allocation"] == "thompson"
+        if thompson and not self.seed_queue.numel() and not self.first_queue.shape[0] and self.obs_W.shape[0] >= 2:
+            self.stage = self._draw_arm()
+            if self.stage == "full" and self.full is None:
+                self._start_full()
         if self.stage == "latent":
             return super()._propose(n, pending)
         waiting = [self.full_points(p.weights[None])[0] for p in pending]
         points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
         weights = self.full_mean + self.full_scale * points
+        if self.options["design"] == "portfolio":  # the latent arm keeps every observation
+            for i, w in enumerate(weights):
+                self.pending_points[self.n_proposed + i] = self.points_of(w[None])[0]
+        self.full_arm |= {self.n_proposed + i for i in range(n)}
         return [(w, u, "search") for w, u in zip(weights, points)]
 
     def _observe(self, proposals: list[Proposal], rewards: torch.Tensor) -> None:
         best_before = float(self.obs_R.max()) if self.obs_R.numel() else None
         searched = torch.tensor([p.phase == "search" for p in proposals])
-        if self.stage == "latent":
+        by_full = torch.tensor([p.id in self.full_arm for p in proposals])
+        self.full_arm -= {p.id for p in proposals}
+        if self.stage == "latent" or self.options["design"] == "portfolio":
             super()._observe(proposals, rewards)
         else:
             for p in proposals:
                 self.pending_points.pop(p.id, None)
             self.obs_W = torch.cat([self.obs_W, torch.stack([p.weights for p in proposals])])
             self.obs_R = torch.cat([self.obs_R, rewards])
+        if self.full is not None:
             self.full.observe(self.full_points(self.obs_W[-len(proposals):]), self.target(rewards))
-            if best_before is not None and searched.any():
-                self.full_region.update(best_before, rewards[searched])
+            mine = searched & by_full
+            if best_before is not None and mine.any():
+                self.full_region.update(best_before, rewards[mine])
                 if self.full_region.expired:
                     self.full_region.restart()
         if best_before is None or not searched.any():
             return
-        improved = float(rewards[searched].max()) > best_before + 1e-3 * abs(best_before)
+        threshold = best_before + 1e-3 * abs(best_before)
+        for arm, made in enumerate((searched & ~by_full, searched & by_full)):
+            if made.any():
+                self.arm_record[arm, 0 if float(rewards[made].max()) > threshold else 1] += 1
+        if self.options["design"] == "portfolio" and self.options["allocation"] == "thompson":
+            return
+        improved = float(rewards[searched].max()) > threshold
         self.n_stall = 0 if improved else self.n_stall + 1
-        if self.n_stall >= self.options["stall"] and self.stage == "latent":
-            if self.options["design"] == "handover":
-                self._hand_over()
-            elif self.n_residual < self.demo_weights.shape[1]:
-                self._grow()
-            else:
-                return
-            self.n_stall, self.n_stalls = 0, self.n_stalls + 1
+        if self.n_stall < self.options["stall"]:
+            return
+        design = self.options["design"]
+        if design == "portfolio":
+            if self.full is None:
+                self._start_full()
+            self.stage = "full" if self.stage == "latent" else "latent"
+        elif self.stage == "full":
+            return
+        elif design == "handover":
+            self._start_full()
+            self.stage = "full"
+        elif self.n_residual < self.demo_weights.shape[1]:
+            self._grow()
+        else:
+            return
+        self.n_stall, self.n_stalls = 0, self.n_stalls + 1
 
     # ------------------------------------------------------------------ state
     def _state(self) -> dict:
         state = {**super()._state(), "stage": self.stage, "n_stall": self.n_stall, "n_stalls": self.n_stalls,
-                 "n_residual": self.n_residual}
-        if self.stage == "full":
+                 "n_residual": self.n_residual, "full_arm": sorted(self.full_arm), "arm_record": self.arm_record}
+        if self.full is not None:
             state["full"] = self.full.state_dict()
             state["full_region"] = self.full_region.state_dict()
         return state
@@ -238,5 +295,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.n_residual = int(state["n_residual"])
         super()._load_state(state)
         self.stage, self.n_stall, self.n_stalls = state["stage"], int(state["n_stall"]), int(state["n_stalls"])
-        self.full = BayesianOptimizer.from_state_dict(state["full"]) if self.stage == "full" else None
-        self.full_region = TrustRegion.from_state_dict(state["full_region"]) if self.stage == "full" else None
+        self.full_arm = {int(i) for i in state.get("full_arm", [])}
+        self.arm_record = state.get("arm_record", torch.zeros(2, 2, dtype=torch.long)).clone()
+        self.full = optimizer_from_state_dict(state["full"]) if "full" in state else None
+        self.full_region = TrustRegion.from_state_dict(state["full_region"]) if "full" in state else None
