@@ -170,7 +170,7 @@ def report(root: Path, kept: dict | None = None) -> tuple[str, dict]:
         elif kind == "feeding":
             lines += ["| method | runs | median executions to 1 cm | to 3 mm | median best after 50 (mm) | "
                       "median best after 100 (mm) |", "|---|---|---|---|---|---|"]
-            lines += [f"| {label[m]} | {r['runs']} | {r['to_1cm']:g} | {r['to_3mm']:g} | {r['best_50_mm']:.2f} | "
+            lines += [f"| {label[m]} | {r['runs']} | {r['to_1cm']:g} | {r['to_3mm']:g} | {_cell(r, 'best_50_mm')} | "
                       f"{r['best_mm']:.2f} |" for m, r in rows.items()]
         else:
             lines += ["| method | runs (scratch / warm) | scratch: executions to 1 cm / 3 mm | warm: to 1 cm / 3 mm |",
@@ -182,6 +182,11 @@ def report(root: Path, kept: dict | None = None) -> tuple[str, dict]:
     summary = ["| problem | kind | methods (finished runs each) | best method | by how much |", "|---|---|---|---|---|"]
     summary += [f"| {name} | {e['kind']} | {', '.join(f'{m} ({_runs(r)})' for m, r in e['methods'].items())} | "
                 f"{e['best']} | {e['margin']} |" for name, e in data.items()]
+    sources = sorted({r["source"] for e in data.values() for r in e["methods"].values() if r.get("kept")
+                      and r.get("source")})
+    if any(r.get("kept") for e in data.values() for r in e["methods"].values()):
+        summary += ["", "Rows marked (kept) are an earlier report's figures whose run directories are not under "
+                    f"{root}" + "".join(f"; some from the {s}" for s in sources) + "."]
     return "\n".join(summary + [""] + lines), data
 
 
@@ -192,6 +197,12 @@ def _strict(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def _cell(row: dict, key: str) -> str:
+    """A figure to two decimals, or "-" where a kept row does not have it."""
+    value = row.get(key, math.nan)
+    return "-" if math.isnan(value) else f"{value:.2f}"
 
 
 def _runs(row: dict) -> str:
