@@ -23,22 +23,27 @@ from torchlatent import optimize
 from torchlatent.tasks import FeedingTask, PointReachTask, ViaPointTask
 
 VIA = {"T1": ("wave", 8, 201, 0.45, 0.005), "T2": ("hook", 6, 202, 0.60, 0.007), "T3": ("arc", 10, 203, 0.65, 0.003)}
+# Every variant spells out the options it was measured with (the defaults changed since).
+HANDOVER = {"design": "handover", "full_margin": 1.0, "full_length_init": 0.4}
+SWITCH = {"design": "portfolio", "allocation": "switch", "full_margin": 1.0}
+THOMPSON = {"design": "portfolio", "allocation": "thompson", "full_margin": 0.0}
 VARIANTS = {
-    "handover": {"design": "handover"},  # the defaults: full_margin 1.0, full_length_init 0.4
-    "handover-m0.5-L0.2": {"design": "handover", "full_margin": 0.5, "full_length_init": 0.2},
+    "handover": HANDOVER,
+    "handover-m0.5-L0.2": {**HANDOVER, "full_margin": 0.5, "full_length_init": 0.2},
     "grow": {"design": "grow"},
-    "latent-only": {"design": "handover", "stall": 1000},  # no hand-over: mi-gplvm-adaptive's search
-    "handover-stall3": {"design": "handover", "stall": 3},
-    "handover-stall8": {"design": "handover", "stall": 8},
-    "handover-L0.2": {"design": "handover", "full_length_init": 0.2},
+    "latent-only": {**HANDOVER, "stall": 1000},  # no hand-over: mi-gplvm-adaptive's search
+    "handover-stall3": {**HANDOVER, "stall": 3},
+    "handover-stall8": {**HANDOVER, "stall": 8},
+    "handover-L0.2": {**HANDOVER, "full_length_init": 0.2},
     "grow-dims8": {"design": "grow", "grow_dims": 8},
-    "portfolio-s1": {"design": "portfolio", "stall": 1},
-    "portfolio-s2": {"design": "portfolio", "stall": 2},
-    "portfolio-m0.5-L1.6": {"design": "portfolio", "stall": 1, "full_margin": 0.5, "full_length_init": 1.6},
-    "portfolio-m0-L1.6": {"design": "portfolio", "stall": 1, "full_margin": 0.0, "full_length_init": 1.6},
-    "portfolio-m0": {"design": "portfolio", "stall": 1, "full_margin": 0.0},
-    "portfolio-m0-ts": {"design": "portfolio", "allocation": "thompson", "full_margin": 0.0},
-    "portfolio-m0-raw": {"design": "portfolio", "stall": 1, "full_margin": 0.0, "reward_transform": "none"},
+    "portfolio-s1": {**SWITCH, "stall": 1},
+    "portfolio-s2": {**SWITCH, "stall": 2},
+    "portfolio-m0.5-L1.6": {**SWITCH, "stall": 1, "full_margin": 0.5, "full_length_init": 1.6},
+    "portfolio-m0-L1.6": {**SWITCH, "stall": 1, "full_margin": 0.0, "full_length_init": 1.6},
+    "portfolio-m0": {**SWITCH, "stall": 1, "full_margin": 0.0},
+    "portfolio-m0-raw": {**SWITCH, "stall": 1, "full_margin": 0.0, "reward_transform": "none"},
+    "portfolio-m0-ts": THOMPSON,  # the default
+    "portfolio-m0.5-ts": {**THOMPSON, "full_margin": 0.5},
 }
 PEERS = ("bo-full", "mi-gplvm-adaptive", "reps", "turbo-full", "cmaes")  # run with their defaults as references
 

@@ -1,6 +1,7 @@
 """mi-gplvm-hybrid: the stall rule, the hand-over and the growing subspace, state, warm start, options."""
 
 import io
+import math
 import subprocess
 import sys
 
@@ -31,13 +32,14 @@ def build(data, seed=0, **options):
 def test_registered_with_the_adaptive_options_and_its_own():
     cls = registry()["mi-gplvm-hybrid"]
     assert cls is HybridMIGPLVM and set(registry()["mi-gplvm-adaptive"].OPTIONS) < set(cls.OPTIONS)
-    assert cls.defaults()["design"] == "handover" and cls.supports_warm_start
+    assert cls.defaults()["design"] == "portfolio" and cls.defaults()["allocation"] == "thompson"
+    assert cls.supports_warm_start
 
 
 def test_latent_stage_is_mi_gplvm_adaptive_until_the_stall(setting):
     """Before the first stall every proposal is the adaptive method's, bit for bit."""
     task, data = setting
-    hybrid = build(data, seed=3, stall=1000)
+    hybrid = build(data, seed=3, design="handover", stall=1000)
     adaptive = make_method("mi-gplvm-adaptive", data.weights, data.rewards, seed=3, n_seed=4, **SMALL)
     for a, b in zip(drive(hybrid, task, data, 9), drive(adaptive, task, data, 9), strict=True):
         assert torch.equal(a.weights, b.weights) and torch.equal(a.point, b.point)
@@ -57,7 +59,7 @@ def _decoded(method, proposal) -> bool:
 
 def test_proposals_leave_the_latent_box_only_after_the_hand_over(setting):
     task, data = setting
-    method = build(data, seed=1, stall=2)
+    method = build(data, seed=1, design="handover", stall=2)
     stages = []
     for _ in range(16):
         [p] = method.ask()
@@ -76,7 +78,7 @@ def test_proposals_leave_the_latent_box_only_after_the_hand_over(setting):
 
 def test_stall_counts_search_batches_without_improvement(setting):
     task, data = setting
-    method = build(data, seed=0, stall=3)
+    method = build(data, seed=0, design="handover", stall=3)
     drive(method, task, data, 4)  # seed trials do not count
     assert method.n_stall == 0 and method.stage == "latent"
     for k in range(3):
@@ -108,7 +110,7 @@ def test_grow_adds_residual_coordinates_at_each_stall(setting):
 
 def test_portfolio_switches_arms_at_each_stall_and_both_keep_every_observation(setting):
     task, data = setting
-    method = build(data, seed=1, design="portfolio", stall=1)
+    method = build(data, seed=1, design="portfolio", allocation="switch", stall=1)
     drive(method, task, data, 4)
     stages = []
     for reward in [-10.0, -10.0, -10.0, -1e-9, -10.0]:
@@ -126,7 +128,8 @@ def test_portfolio_switches_arms_at_each_stall_and_both_keep_every_observation(s
     assert method.surrogate.train_X.shape[0] == method.full.train_X.shape[0] == n == 9
 
 
-DESIGNS = {"handover": {"design": "handover"}, "grow": {"design": "grow"}, "portfolio": {"design": "portfolio"},
+DESIGNS = {"handover": {"design": "handover"}, "grow": {"design": "grow"},
+           "portfolio": {"design": "portfolio", "allocation": "switch"},
            "thompson": {"design": "portfolio", "allocation": "thompson"}}
 
 
@@ -223,11 +226,11 @@ def _earlier(data, task, n=6):
                      torch.empty(0, data.weights.shape[1], dtype=torch.float64))
 
 
-@pytest.mark.parametrize("prior", ["seen", "task"])
-def test_warm_start_uses_earlier_runs_through_the_hand_over(setting, prior):
+@pytest.mark.parametrize("prior, design", [("seen", "handover"), ("task", "handover"), ("seen", "portfolio")])
+def test_warm_start_uses_earlier_runs_through_the_hand_over(setting, prior, design):
     task, data = setting
     earlier = _earlier(data, task)
-    method = build(data, seed=0, stall=1, context_prior=prior)
+    method = build(data, seed=0, stall=1, context_prior=prior, design=design)
     method.warm_start(earlier)
     expected = torch.full((2,), 2.718281828459045 * 0.03) if prior == "seen" else earlier.context_scale
     assert torch.allclose(method.earlier.context_scale, expected.to(torch.float64))
@@ -235,7 +238,7 @@ def test_warm_start_uses_earlier_runs_through_the_hand_over(setting, prior):
     drive(method, task, data, 10)
     if method.stage == "full":  # earlier rollouts enter the full-space surrogate at their contexts
         assert method.full.train_C.shape[0] == 6 + method.obs_W.shape[0]
-    assert method.n_stalls >= 1
+    assert method.n_stalls >= 1 if design == "handover" else method.arm_record.sum() >= 1
 
 
 def test_zero_earlier_runs_change_nothing(setting):
@@ -259,3 +262,20 @@ def test_optimize_runs_it_on_via_point_demos(tmp_path):
     assert [r.phase for r in history.records] == ["seed"] * 3 + ["search"] * 8
     assert all(0 <= r.info["distance_m"] < 0.1 for r in history.records)
     assert (tmp_path / "run" / "method_state.pt").is_file()
+
+
+@pytest.mark.parametrize("space", ["cartesian-3d", "joint"])
+def test_optimize_runs_it_on_3d_and_joint_space_demos(space):
+    from torchlatent import optimize
+    from torchlatent.tasks import FeedingTask
+
+    if space == "joint":
+        task = FeedingTask(space="joint")
+        demos, D = task.load_demonstrations()[:12].double(), 7 * 6
+    else:
+        task, demos, D = PointReachTask(target=(0.5, 0.0, -0.03)), PointReachTask().demonstrations(12, seed=1), 3 * 6
+    history = optimize(task, demos, method="mi-gplvm-hybrid", budget=4, n_seed=3, seed=0, n_basis=6, progress=False,
+                       latent_dim=2, allocation="switch", stall=1)  # the full arm proposes after a failed batch
+    assert [r.phase for r in history.records] == ["seed"] * 3 + ["search"] * 4
+    assert all(r.weights.shape == (D,) and math.isfinite(r.reward) for r in history.records)
+    assert any(r.point.shape == (D,) for r in history.records)  # a full-arm proposal, in demo units

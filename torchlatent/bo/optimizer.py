@@ -129,6 +129,8 @@ class BayesianOptimizer:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*not standardized.*")
             warnings.filterwarnings("ignore", message=".*constant.*")
+            # observations may lie outside the search box (projections of off-manifold rollouts)
+            warnings.filterwarnings("ignore", message=".*not contained to the unit cube.*")
             if self.surrogate == "saas-map":
                 model = get_fitted_map_saas_model(self.train_X, self.train_R.unsqueeze(-1), **transforms)
             else:

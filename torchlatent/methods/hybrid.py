@@ -1,21 +1,35 @@
 """``mi-gplvm-hybrid``: the demos' latent space as a prior over good motions, not a boundary.
 
-The run starts as ``mi-gplvm-adaptive`` (the MI-GPLVM of the demos, rank-weighted refits, UCB in
-a TuRBO trust region of the latent box, log rewards; :mod:`torchlatent.methods.adaptive`). A **stall** is
-``stall`` consecutive told search batches whose best reward does not improve the run's best R* by
-more than 1e-3 |R*| (the trust region's success rule). At a stall the search leaves the decoded
-manifold by one of two designs (option ``design``):
+Two searches share every observation of the run:
 
-``handover`` (default): a local search in the full weight space around the incumbent's weights,
-the latent search ends. Search points are the weights in demo units, u = (w - mean_w) / s_w
-(s_w: the demos' per-weight standard deviations, the diagonal of the ProMP covariance), on the
-demos' box widened by ``full_margin`` of its width on each side. A GP-UCB surrogate
-(:class:`torchlatent.bo.BayesianOptimizer`) over u is fitted to *every* observation of the run
-(latent-phase rollouts enter at their executed weights), and UCB is maximised in a TuRBO trust
-region (Eriksson et al., NeurIPS 2019; :class:`torchlatent.bo.trust_region.TrustRegion`) centred at
-the incumbent, of side ``full_length_init`` (unit-cube units of the domain) shaped by the GP's
-ARD lengthscales, halved after ``full_failure_tolerance`` failures, doubled after 3 successes,
-restarted at the incumbent (data kept) when it shrinks below L_min.
+- the **latent arm** is ``mi-gplvm-adaptive`` (the MI-GPLVM of the demos, rank-weighted refits,
+  UCB in a TuRBO trust region of the latent box, log rewards; :mod:`torchlatent.methods.adaptive`);
+  it makes the seed trials, and a rollout of the other arm enters its surrogate at its projection,
+  while the rank-weighted refits pull the manifold toward the good ones;
+- the **full arm** searches the full weight space around the incumbent. Search points are the
+  weights in demo units, u = (w - mean_w) / s_w (s_w: the demos' per-weight standard deviations,
+  the diagonal of the ProMP covariance), on the demos' box widened by ``full_margin`` of its width
+  on each side. A GP-UCB surrogate (:class:`torchlatent.bo.BayesianOptimizer`) over u is fitted to
+  *every* observation (the latent arm's rollouts enter at their executed weights), and UCB is
+  maximised in a TuRBO trust region (Eriksson et al., NeurIPS 2019;
+  :class:`torchlatent.bo.trust_region.TrustRegion`) centred at the incumbent, of side
+  ``full_length_init`` (unit-cube units of the domain) shaped by the GP's ARD lengthscales,
+  halved after ``full_failure_tolerance`` failures, doubled after 3 successes, restarted at the
+  incumbent (data kept) when it shrinks below L_min. It starts the first time it is chosen.
+
+A search batch *succeeds* when its best reward improves the run's best R* by more than
+1e-3 |R*| (the trust region's rule). Which arm proposes is the option ``design``:
+
+``portfolio`` (default): both arms stay for the whole run. ``allocation: thompson`` (default)
+draws each arm's success probability from Beta(1 + successes, 1 + failures) of its own search
+batches and lets the larger draw propose (Thompson sampling of a two-armed Bernoulli bandit:
+Thompson, Biometrika 1933; Chapelle & Li, NeurIPS 2011), so the executions flow to the arm that
+improves the incumbent: the latent arm where the manifold holds the answer, the full arm where it
+does not. ``allocation: switch`` is win-stay, lose-shift (Robbins, Bull. AMS 1952): the arm keeps
+proposing until ``stall`` of its batches in a row fail, then the other arm takes over.
+
+``handover``: the latent arm alone until ``stall`` consecutive search batches fail (a *stall*),
+then the full arm alone for the rest of the run.
 
 ``grow``: a growing subspace (BAxUS, Papenmeier, Nardi & Poloczek, NeurIPS 2022: start in a
 low-dimensional embedding and add dimensions as the search stalls, the observations carried into
@@ -30,16 +44,6 @@ few growths. Each growth refits the embedding and carries every observation and 
 into the new coordinates (:meth:`AdaptiveMIGPLVM.refit`); the trust region restarts in the new
 dimension.
 
-``portfolio``: both searches stay, and the executions go to one or the other by a
-win-stay, lose-shift rule (the two-armed bandit strategy of Robbins, "Some aspects of the
-sequential design of experiments", Bull. AMS 1952): the arm that proposed keeps proposing while
-its batches improve R*, and ``stall`` batches without improvement hand the next batch to the
-other arm. The latent arm is the adaptive search above, told every observation (a full-space
-rollout enters at its projection, and the rank-weighted refits pull the manifold toward the
-good ones); the full arm is the hand-over's trust-region GP-UCB in demo units, fitted to every
-observation, and started at the first switch. On the manifold the latent arm keeps winning and
-keeps the executions; off it the full arm does.
-
 Warm start (``context_prior``): ``seen`` (default) sets the context kernel's length scale so that
 its LogNormal(0, 1) prior (in units of the scale) has its mode exp(-1) scale at the largest
 distance between the new context and the earlier ones: the contexts seen are one prior length
@@ -48,9 +52,10 @@ scale apart, so bowls 2-6 cm away are related, not independent; ``task`` keeps t
 
 Example:
     >>> method = HybridMIGPLVM(W, R, seed=0, n_seed=3, latent_dim=2)
-    >>> [p] = method.ask()          # p.point: (Q,) latent; after a hand-over (D,) demo units
+    >>> [p] = method.ask()          # p.point: (Q,) latent point, or (D,) demo units (full arm)
     >>> method.tell([p], [reward])
-    >>> method.stage                # "latent" or "full" (handover); P = method.n_residual (grow)
+    >>> method.stage                # the arm of the last batch: "latent" or "full"
+    >>> method.arm_record           # (2, 2) successes and failures of the latent and full arms
 """
 
 from __future__ import annotations
@@ -88,31 +93,32 @@ def seen_context_scale(contexts: torch.Tensor, context: torch.Tensor, fallback: 
 
 
 class HybridMIGPLVM(AdaptiveMIGPLVM):
-    """Latent UCB until it stalls, then the full weight space (``handover``) or a growing
-    residual subspace (``grow``); every observation kept.
+    """The latent and the full-space search, executions allocated by their successes
+    (``portfolio``), or the latent search until it stalls, then the full weight space
+    (``handover``) or a growing residual subspace (``grow``); every observation kept.
 
-    Options (besides those of ``mi-gplvm-adaptive``, which govern the latent stage): ``design``
-    (``handover`` | ``grow``), ``stall`` (told search batches without improvement that trigger
-    the hand-over / a growth), ``full_margin``, ``full_length_init``, ``full_failure_tolerance``
-    (the full-space trust region), ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior``
-    (``seen`` | ``task``, warm start).
+    Options (besides those of ``mi-gplvm-adaptive``, which govern the latent arm): ``design``
+    (``portfolio`` | ``handover`` | ``grow``), ``allocation`` (``thompson`` | ``switch``, portfolio),
+    ``stall`` (failed search batches in a row that make a hand-over, a growth or a switch),
+    ``full_margin``, ``full_length_init``, ``full_failure_tolerance``, ``full_refit_every`` (the
+    full arm), ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior`` (``seen`` | ``task``,
+    warm start).
     """
 
     name = "mi-gplvm-hybrid"
     OPTIONS = {
         **AdaptiveMIGPLVM.OPTIONS,
-        "design": Option("handover", "at a stall: hand over to the full weight space, grow a residual subspace, or "
-                                     "switch between the latent and the full-space search (portfolio)",
-                         choices=DESIGNS),
-        "stall": Option(5, "told search batches without improvement that make a stall (portfolio: that switch arms)",
-                        low=1),
-        "full_margin": Option(1.0, "full-space domain beyond the demos' box, in box widths", low=0.0),
+        "design": Option("portfolio", "latent and full-space arms side by side (portfolio), or at a stall hand "
+                                      "over to the full weight space / grow a residual subspace", choices=DESIGNS),
+        "stall": Option(5, "failed search batches in a row that make a stall (hand-over, growth, or a switch of "
+                           "allocation: switch)", low=1),
+        "full_margin": Option(0.0, "full-space domain beyond the demos' box, in box widths", low=0.0),
         "full_length_init": Option(0.4, "first side of the full-space trust region", low=0.5**7, high=1.6),
         "full_failure_tolerance": Option(4, "failures before the full-space trust region halves", low=1),
         "full_refit_every": Option(1, "full-space surrogate hyperparameters fitted afresh every k observations "
                                       "(warm-started fits in between)", low=1),
-        "allocation": Option("switch", "portfolio: win-stay lose-shift after `stall` failures, or Thompson "
-                                       "sampling of each arm's Beta success rate", choices=ALLOCATIONS),
+        "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
+                                         "win-stay lose-shift after `stall` failures", choices=ALLOCATIONS),
         "grow_dims": Option(4, "a growth takes P to 2 P + grow_dims", low=1),
         "context_prior": Option("seen", "warm start: context scale from the contexts seen, or the task's",
                                 choices=CONTEXT_PRIORS),
