@@ -1,21 +1,35 @@
 """``mi-gplvm-hybrid``: the demos' latent space as a prior over good motions, not a boundary.
 
-The run starts as ``mi-gplvm-adaptive`` (the MI-GPLVM of the demos, rank-weighted refits, UCB in
-a TuRBO trust region of the latent box, log rewards; :mod:`torchlatent.methods.adaptive`). A **stall** is
-``stall`` consecutive told search batches whose best reward does not improve the run's best R* by
-more than 1e-3 |R*| (the trust region's success rule). At a stall the search leaves the decoded
-manifold by one of two designs (option ``design``):
+Two searches share every observation of the run:
 
-``handover`` (default): a local search in the full weight space around the incumbent's weights,
-the latent search ends. Search points are the weights in demo units, u = (w - mean_w) / s_w
-(s_w: the demos' per-weight standard deviations, the diagonal of the ProMP covariance), on the
-demos' box widened by ``full_margin`` of its width on each side. A GP-UCB surrogate
-(:class:`torchlatent.bo.BayesianOptimizer`) over u is fitted to *every* observation of the run
-(latent-phase rollouts enter at their executed weights), and UCB is maximised in a TuRBO trust
-region (Eriksson et al., NeurIPS 2019; :class:`torchlatent.bo.trust_region.TrustRegion`) centred at
-the incumbent, of side ``full_length_init`` (unit-cube units of the domain) shaped by the GP's
-ARD lengthscales, halved after ``full_failure_tolerance`` failures, doubled after 3 successes,
-restarted at the incumbent (data kept) when it shrinks below L_min.
+- the **latent arm** is ``mi-gplvm-adaptive`` (the MI-GPLVM of the demos, rank-weighted refits,
+  UCB in a TuRBO trust region of the latent box, log rewards; :mod:`torchlatent.methods.adaptive`);
+  it makes the seed trials, and a rollout of the other arm enters its surrogate at its projection,
+  while the rank-weighted refits pull the manifold toward the good ones;
+- the **full arm** searches the full weight space around the incumbent. Search points are the
+  weights in demo units, u = (w - mean_w) / s_w (s_w: the demos' per-weight standard deviations,
+  the diagonal of the ProMP covariance), on the demos' box widened by ``full_margin`` of its width
+  on each side. A GP-UCB surrogate (:class:`torchlatent.bo.BayesianOptimizer`) over u is fitted to
+  *every* observation (the latent arm's rollouts enter at their executed weights), and UCB is
+  maximised in a TuRBO trust region (Eriksson et al., NeurIPS 2019;
+  :class:`torchlatent.bo.trust_region.TrustRegion`) centred at the incumbent, of side
+  ``full_length_init`` (unit-cube units of the domain) shaped by the GP's ARD lengthscales,
+  halved after ``full_failure_tolerance`` failures, doubled after 3 successes, restarted at the
+  incumbent (data kept) when it shrinks below L_min. It starts the first time it is chosen.
+
+A search batch *succeeds* when its best reward improves the run's best R* by more than
+1e-3 |R*| (the trust region's rule). Which arm proposes is the option ``design``:
+
+``portfolio`` (default): both arms stay for the whole run. ``allocation: thompson`` (default)
+draws each arm's success probability from Beta(1 + successes, 1 + failures) of its own search
+batches and lets the larger draw propose (Thompson sampling of a two-armed Bernoulli bandit:
+Thompson, Biometrika 1933; Chapelle & Li, NeurIPS 2011), so the executions flow to the arm that
+improves the incumbent: the latent arm where the manifold holds the answer, the full arm where it
+does not. ``allocation: switch`` is win-stay, lose-shift (Robbins, Bull. AMS 1952): the arm keeps
+proposing until ``stall`` of its batches in a row fail, then the other arm takes over.
+
+``handover``: the latent arm alone until ``stall`` consecutive search batches fail (a *stall*),
+then the full arm alone for the rest of the run.
 
 ``grow``: a growing subspace (BAxUS, Papenmeier, Nardi & Poloczek, NeurIPS 2022: start in a
 low-dimensional embedding and add dimensions as the search stalls, the observations carried into
@@ -38,18 +52,21 @@ scale apart, so bowls 2-6 cm away are related, not independent; ``task`` keeps t
 
 Example:
     >>> method = HybridMIGPLVM(W, R, seed=0, n_seed=3, latent_dim=2)
-    >>> [p] = method.ask()          # p.point: (Q,) latent; after a hand-over (D,) demo units
+    >>> [p] = method.ask()          # p.point: (Q,) latent point, or (D,) demo units (full arm)
     >>> method.tell([p], [reward])
-    >>> method.stage                # "latent" or "full" (handover); P = method.n_residual (grow)
+    >>> method.stage                # the arm of the last batch: "latent" or "full"
+    >>> method.arm_record           # (2, 2) successes and failures of the latent and full arms
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
 from torchlatent._checks import DTYPE
+from torchlatent.bo import optimizer_from_state_dict
 from torchlatent.bo.contextual import ContextualOptimizer
 from torchlatent.bo.optimizer import BayesianOptimizer
 from torchlatent.bo.trust_region import TrustRegion, lengthscales_of
@@ -58,9 +75,11 @@ from torchlatent.methods.base import Proposal
 from torchlatent.methods.options import Option
 from torchlatent.methods.warm_start import WarmStart
 
-DESIGNS = ("handover", "grow")
+DESIGNS = ("handover", "grow", "portfolio")
 CONTEXT_PRIORS = ("seen", "task")
-STAGES = ("latent", "full")
+ALLOCATIONS = ("switch", "thompson")
+ARMS = ("latent", "full")
+STAGES = ("latent", "full")  # the arm that proposes the next search batch
 
 
 def seen_context_scale(contexts: torch.Tensor, context: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
@@ -74,25 +93,32 @@ def seen_context_scale(contexts: torch.Tensor, context: torch.Tensor, fallback: 
 
 
 class HybridMIGPLVM(AdaptiveMIGPLVM):
-    """Latent UCB until it stalls, then the full weight space (``handover``) or a growing
-    residual subspace (``grow``); every observation kept.
+    """The latent and the full-space search, executions allocated by their successes
+    (``portfolio``), or the latent search until it stalls, then the full weight space
+    (``handover``) or a growing residual subspace (``grow``); every observation kept.
 
-    Options (besides those of ``mi-gplvm-adaptive``, which govern the latent stage): ``design``
-    (``handover`` | ``grow``), ``stall`` (told search batches without improvement that trigger
-    the hand-over / a growth), ``full_margin``, ``full_length_init``, ``full_failure_tolerance``
-    (the full-space trust region), ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior``
-    (``seen`` | ``task``, warm start).
+    Options (besides those of ``mi-gplvm-adaptive``, which govern the latent arm): ``design``
+    (``portfolio`` | ``handover`` | ``grow``), ``allocation`` (``thompson`` | ``switch``, portfolio),
+    ``stall`` (failed search batches in a row that make a hand-over, a growth or a switch),
+    ``full_margin``, ``full_length_init``, ``full_failure_tolerance``, ``full_refit_every`` (the
+    full arm), ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior`` (``seen`` | ``task``,
+    warm start).
     """
 
     name = "mi-gplvm-hybrid"
     OPTIONS = {
         **AdaptiveMIGPLVM.OPTIONS,
-        "design": Option("handover", "at a stall: hand over to the full weight space, or grow a residual subspace",
-                         choices=DESIGNS),
-        "stall": Option(5, "told search batches without improvement that make a stall", low=1),
-        "full_margin": Option(1.0, "full-space domain beyond the demos' box, in box widths", low=0.0),
+        "design": Option("portfolio", "latent and full-space arms side by side (portfolio), or at a stall hand "
+                                      "over to the full weight space / grow a residual subspace", choices=DESIGNS),
+        "stall": Option(5, "failed search batches in a row that make a stall (hand-over, growth, or a switch of "
+                           "allocation: switch)", low=1),
+        "full_margin": Option(0.0, "full-space domain beyond the demos' box, in box widths", low=0.0),
         "full_length_init": Option(0.4, "first side of the full-space trust region", low=0.5**7, high=1.6),
         "full_failure_tolerance": Option(4, "failures before the full-space trust region halves", low=1),
+        "full_refit_every": Option(1, "full-space surrogate hyperparameters fitted afresh every k observations "
+                                      "(warm-started fits in between)", low=1),
+        "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
+                                         "win-stay lose-shift after `stall` failures", choices=ALLOCATIONS),
         "grow_dims": Option(4, "a growth takes P to 2 P + grow_dims", low=1),
         "context_prior": Option("seen", "warm start: context scale from the contexts seen, or the task's",
                                 choices=CONTEXT_PRIORS),
@@ -109,6 +135,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.n_stalls = 0  # stalls so far (hand-overs or growths)
         self.full: BayesianOptimizer | None = None
         self.full_region: TrustRegion | None = None
+        self.full_arm: set[int] = set()  # ids of pending proposals made by the full-space arm
+        self.arm_record = torch.zeros(2, 2, dtype=torch.long)  # [arm, (successes, failures)], ARMS order
 
     @classmethod
     def check_ranges(cls, options: dict) -> None:
@@ -157,8 +185,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         """Search points (M, D) of the full stage: weights W (M, D) in demo units."""
         return (W - self.full_mean) / self.full_scale
 
-    def _hand_over(self) -> None:
-        """Start the full-space stage: domain, surrogate with every observation, trust region."""
+    def _start_full(self) -> None:
+        """The full-space surrogate with every observation so far, its domain and trust region."""
         U = self.full_points(self.demo_weights)
         low, high = U.min(0).values, U.max(0).values
         margin = self.options["full_margin"] * (high - low)
@@ -170,16 +198,16 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         o = self.options
         if self.earlier is None:
             self.full = BayesianOptimizer(domain, kappa=o["kappa"], seed=self.seed, num_restarts=4, raw_samples=512,
-                                          refit_every=o["surrogate_refit_every"])
+                                          refit_every=o["full_refit_every"])
         else:
             e = self.earlier
             self.full = ContextualOptimizer(domain, e.context, e.context_scale, kappa=o["kappa"], seed=self.seed,
                                             num_restarts=4, raw_samples=512)
             self.full.observe(self.full_points(e.weights), self.target(e.rewards), e.contexts)
-        self.full.observe(own, self.target(self.obs_R))
+        if own.shape[0]:
+            self.full.observe(own, self.target(self.obs_R))
         self.full_region = TrustRegion(domain.shape[1], length_init=o["full_length_init"],
                                        failure_tolerance=o["full_failure_tolerance"])
-        self.stage = "full"
 
     def _full_box(self) -> torch.Tensor:
         """(2, D) trust region of the full stage around the incumbent, in demo units."""
@@ -192,47 +220,82 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     def ask_limit(self) -> int | None:
         return super().ask_limit() if self.stage == "latent" else None
 
+    def _draw_arm(self) -> str:
+        """Thompson sampling: the arm whose Beta(1 + successes, 1 + failures) draw is larger."""
+        rng = np.random.default_rng([self.seed, self.n_proposed])
+        successes, failures = self.arm_record.unbind(1)
+        draws = rng.beta(1 + successes.numpy(), 1 + failures.numpy())
+        return ARMS[int(draws.argmax())]
+
     def _propose(self, n: int, pending: list[Proposal]):
+        thompson = self.options["design"] == "portfolio" and self.options["allocation"] == "thompson"
+        if thompson and not self.seed_queue.numel() and not self.first_queue.shape[0] and self.obs_W.shape[0] >= 2:
+            self.stage = self._draw_arm()
+            if self.stage == "full" and self.full is None:
+                self._start_full()
         if self.stage == "latent":
             return super()._propose(n, pending)
         waiting = [self.full_points(p.weights[None])[0] for p in pending]
         points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
         weights = self.full_mean + self.full_scale * points
+        if self.options["design"] == "portfolio":  # the latent arm keeps every observation
+            for i, w in enumerate(weights):
+                self.pending_points[self.n_proposed + i] = self.points_of(w[None])[0]
+        self.full_arm |= {self.n_proposed + i for i in range(n)}
         return [(w, u, "search") for w, u in zip(weights, points)]
 
     def _observe(self, proposals: list[Proposal], rewards: torch.Tensor) -> None:
         best_before = float(self.obs_R.max()) if self.obs_R.numel() else None
         searched = torch.tensor([p.phase == "search" for p in proposals])
-        if self.stage == "latent":
+        by_full = torch.tensor([p.id in self.full_arm for p in proposals])
+        self.full_arm -= {p.id for p in proposals}
+        if self.stage == "latent" or self.options["design"] == "portfolio":
             super()._observe(proposals, rewards)
         else:
             for p in proposals:
                 self.pending_points.pop(p.id, None)
             self.obs_W = torch.cat([self.obs_W, torch.stack([p.weights for p in proposals])])
             self.obs_R = torch.cat([self.obs_R, rewards])
+        if self.full is not None:
             self.full.observe(self.full_points(self.obs_W[-len(proposals):]), self.target(rewards))
-            if best_before is not None and searched.any():
-                self.full_region.update(best_before, rewards[searched])
+            mine = searched & by_full
+            if best_before is not None and mine.any():
+                self.full_region.update(best_before, rewards[mine])
                 if self.full_region.expired:
                     self.full_region.restart()
         if best_before is None or not searched.any():
             return
-        improved = float(rewards[searched].max()) > best_before + 1e-3 * abs(best_before)
+        threshold = best_before + 1e-3 * abs(best_before)
+        for arm, made in enumerate((searched & ~by_full, searched & by_full)):
+            if made.any():
+                self.arm_record[arm, 0 if float(rewards[made].max()) > threshold else 1] += 1
+        if self.options["design"] == "portfolio" and self.options["allocation"] == "thompson":
+            return
+        improved = float(rewards[searched].max()) > threshold
         self.n_stall = 0 if improved else self.n_stall + 1
-        if self.n_stall >= self.options["stall"] and self.stage == "latent":
-            if self.options["design"] == "handover":
-                self._hand_over()
-            elif self.n_residual < self.demo_weights.shape[1]:
-                self._grow()
-            else:
-                return
-            self.n_stall, self.n_stalls = 0, self.n_stalls + 1
+        if self.n_stall < self.options["stall"]:
+            return
+        design = self.options["design"]
+        if design == "portfolio":
+            if self.full is None:
+                self._start_full()
+            self.stage = "full" if self.stage == "latent" else "latent"
+        elif self.stage == "full":
+            return
+        elif design == "handover":
+            self._start_full()
+            self.stage = "full"
+        elif self.n_residual < self.demo_weights.shape[1]:
+            self._grow()
+        else:
+            return
+        self.n_stall, self.n_stalls = 0, self.n_stalls + 1
 
     # ------------------------------------------------------------------ state
     def _state(self) -> dict:
         state = {**super()._state(), "stage": self.stage, "n_stall": self.n_stall, "n_stalls": self.n_stalls,
-                 "n_residual": self.n_residual}
-        if self.stage == "full":
+                 "n_residual": self.n_residual, "full_arm": sorted(self.full_arm), "arm_record": self.arm_record}
+        if self.full is not None:
             state["full"] = self.full.state_dict()
             state["full_region"] = self.full_region.state_dict()
         return state
@@ -241,5 +304,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.n_residual = int(state["n_residual"])
         super()._load_state(state)
         self.stage, self.n_stall, self.n_stalls = state["stage"], int(state["n_stall"]), int(state["n_stalls"])
-        self.full = BayesianOptimizer.from_state_dict(state["full"]) if self.stage == "full" else None
-        self.full_region = TrustRegion.from_state_dict(state["full_region"]) if self.stage == "full" else None
+        self.full_arm = {int(i) for i in state.get("full_arm", [])}
+        self.arm_record = state.get("arm_record", torch.zeros(2, 2, dtype=torch.long)).clone()
+        self.full = optimizer_from_state_dict(state["full"]) if "full" in state else None
+        self.full_region = TrustRegion.from_state_dict(state["full_region"]) if "full" in state else None
