@@ -11,6 +11,7 @@ sys.path.insert(0, str(Path(__file__).parent / "_ext"))
 
 project = "torchlatent"
 author = "torchlatent contributors"
+copyright = author  # the footer line
 release = version("torchlatent")
 version = release
 
