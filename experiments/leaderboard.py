@@ -2,6 +2,7 @@
 
     python experiments/leaderboard.py run [--config C] [--problems V1,V2,V3,R] [--methods bo-full,reps]
     python experiments/leaderboard.py report [runs/leaderboard] [--out experiments/results/leaderboard]
+    python experiments/leaderboard.py curves [runs/leaderboard] [--out docs/figures/leaderboard_curves.png]
 
 ``run``: the config's sweep (one variant per problem, runs/leaderboard/<problem>/<method>/seed<k>),
 restricted to the problems and methods given (default: all, in the config's order), through the
@@ -17,6 +18,8 @@ problem's headline figure and by how much it beats the runner-up. Headline figur
   feeding (E*)    median executions to 3 mm (lower), then the median best after 100 (mm)
   new-bowl        median executions to 3 mm of the warm-started runs (lower)
 Writes <out>.md and <out>.json (medians that are infinite, never reached, are null there).
+``curves``: per problem with runs under the root, the median best-so-far distance over executions
+of each method (quartiles shaded), one panel per problem, log scale.
 ``--keep FILE`` (default: the <out>.json already there) keeps the rows of FILE whose runs are not
 under the root (run directories are not committed; a machine that re-runs one method keeps the
 others' figures); such rows are marked "(kept)" in the tables. ``--keep none`` keeps nothing.
@@ -209,6 +212,45 @@ def _runs(row: dict) -> str:
     return str(row["runs"]) if "runs" in row else f"{row['scratch_runs']}+{row['warm_runs']}"
 
 
+def plot_curves(root: Path, out: Path) -> None:
+    """Median (and quartiles) of the best-so-far distance per execution, per method and problem."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    problems = sorted(p for p in root.iterdir() if p.is_dir() and p.name != "new-bowl") if root.is_dir() else []
+    groups = {}
+    for problem in problems:
+        try:
+            groups[problem.name] = collect(problem)
+        except ValueError:
+            continue
+    groups = {name: methods for name, methods in groups.items() if len(methods) > 1}  # a comparison
+    if not groups:
+        raise SystemExit(f"{root} holds no problem with finished runs of two methods")
+    labels = list(dict.fromkeys(m for methods in groups.values() for m in methods))
+    colour = {m: plt.get_cmap("tab10")(i % 10) for i, m in enumerate(labels)}
+    fig, axes = plt.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.6), squeeze=False)
+    for ax, (name, methods) in zip(axes[0], groups.items()):
+        for method, runs in methods.items():
+            curves = [np.minimum.accumulate(distances(r)) for r in runs]
+            n = min(len(c) for c in curves)
+            best = 1000 * np.stack([c[:n] for c in curves])
+            x = np.arange(1, n + 1)
+            ax.plot(x, np.median(best, 0), label=method, color=colour[method],
+                    lw=2.4 if method == "mi-gplvm-hybrid" else 1.2)
+            ax.fill_between(x, *np.percentile(best, [25, 75], 0), color=colour[method], alpha=0.1)
+        ax.set(title=f"{name} ({kind_of(name)})", xlabel="executions", yscale="log")
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].set_ylabel("best distance so far (mm)")
+    axes[0][-1].legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130)
+
+
 def run(config_path: Path, problems: list[str] | None, methods: list[str] | None) -> None:
     config = load_config(config_path)
     variants = config["sweep"]["variants"]
@@ -250,8 +292,13 @@ def main():
     p.add_argument("--out", type=Path, default=HERE / "results" / "leaderboard")
     p.add_argument("--keep", default="", help="an earlier report's JSON whose rows the runs lack (default: "
                    "<out>.json; 'none': keep nothing)")
+    p = sub.add_parser("curves")
+    p.add_argument("root", type=Path, nargs="?", default=Path("runs/leaderboard"))
+    p.add_argument("--out", type=Path, default=HERE.parent / "docs" / "figures" / "leaderboard_curves.png")
     args = parser.parse_args()
-    if args.command == "run":
+    if args.command == "curves":
+        plot_curves(args.root, args.out)
+    elif args.command == "run":
         split = lambda s: [x for x in s.split(",") if x] or None
         run(args.config, split(args.problems), split(args.methods))
     else:
