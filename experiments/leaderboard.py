@@ -12,7 +12,8 @@ runs/leaderboard/new-bowl.
 
 ``report``: one Markdown table: per problem, each method's median figures over its finished runs
 (a run that never reached a goal counts as infinitely many executions), the best method by the
-problem's headline figure and by how much it beats the runner-up. Headline figures:
+problem's headline figure and by how much it beats the runner-up; a method with fewer than 80 % of
+the problem's most finished runs is shown as partial and not ranked. Headline figures:
   via-point (V*)  median closest distance to the via-point after all 30 executions (mm; lower)
   reach (R)       runs within 1 mm in the 60 executions (higher), then the median best (mm)
   feeding (E*)    median executions to 3 mm (lower), then the median best after 100 (mm)
@@ -155,7 +156,9 @@ def report(root: Path, kept: dict | None = None) -> tuple[str, dict]:
     for name, entry in data.items():
         kind, rows = entry["kind"], entry["methods"]
         label = {m: f"{m} (kept)" if r.get("kept") else m for m, r in rows.items()}
-        ranked = sorted(rows, key=lambda m: headline(kind, rows[m]))
+        most = max(_count(r) for r in rows.values())
+        ranked = sorted((m for m, r in rows.items() if _count(r) >= 0.8 * most), key=lambda m: headline(kind, rows[m]))
+        label.update({m: f"{label[m]} (partial: not ranked)" for m in rows if m not in ranked})
         entry["best"] = ranked[0]
         entry["margin"] = margin(kind, rows[ranked[0]], rows[ranked[1]]) if len(ranked) > 1 else "only method run"
         lines += [f"### {name} ({kind})", ""]
@@ -206,6 +209,11 @@ def _cell(row: dict, key: str) -> str:
     """A figure to two decimals, or "-" where a kept row does not have it."""
     value = row.get(key, math.nan)
     return "-" if math.isnan(value) else f"{value:.2f}"
+
+
+def _count(row: dict) -> int:
+    """Finished runs of a row (warm-started runs for the new bowl)."""
+    return row["runs"] if "runs" in row else row["warm_runs"]
 
 
 def _runs(row: dict) -> str:

@@ -32,3 +32,11 @@ def test_a_row_of_the_runs_wins_over_a_kept_row():
     ("feeding", {"to_3mm": 30, "best_mm": 1.0}, {"to_3mm": 40, "best_mm": 0.5})])
 def test_headline_orders_by_the_kind_s_figure(kind, better, worse):
     assert headline(kind, better) < headline(kind, worse)
+
+
+def test_a_method_with_few_finished_runs_is_shown_but_not_ranked(tmp_path):
+    stored = json.loads(json.dumps(STORED))
+    stored["V1"]["methods"]["reps-eps1"] = {"runs": 2, "executions": 30, "best_mm": 0.01, "le_0.2mm": 2, "to_1mm": 2}
+    text, data = report(tmp_path, stored)
+    assert data["V1"]["best"] == "bo-full"  # 2 runs of 10 do not rank, however close they got
+    assert "| reps-eps1 (kept) (partial: not ranked) | 2 | 0.010 |" in text
