@@ -259,8 +259,17 @@ def plot_curves(root: Path, out: Path) -> None:
     fig.savefig(out, dpi=130)
 
 
+def _contextual_script():
+    """experiments/contextual.py as a module (the new-bowl jobs and its config section)."""
+    spec = importlib.util.spec_from_file_location("contextual_study", HERE / "contextual.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def run(config_path: Path, problems: list[str] | None, methods: list[str] | None) -> None:
-    config = load_config(config_path)
+    contextual = _contextual_script()
+    config = load_config(config_path, sections=contextual.SECTION)
     variants = config["sweep"]["variants"]
     chosen = problems or [*variants, "new-bowl"]
     unknown = [p for p in chosen if p not in variants and p != "new-bowl"]
@@ -277,9 +286,6 @@ def run(config_path: Path, problems: list[str] | None, methods: list[str] | None
         for line in run_sweep(sweep):
             print(line, flush=True)
     if "new-bowl" in chosen:
-        spec = importlib.util.spec_from_file_location("contextual_study", HERE / "contextual.py")
-        contextual = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(contextual)
         new = copy.deepcopy(config)
         new["sweep"]["variants"] = {}
         new["output"]["dir"] = str(Path(config["output"]["dir"]) / "new-bowl")

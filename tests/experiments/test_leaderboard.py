@@ -40,3 +40,12 @@ def test_a_method_with_few_finished_runs_is_shown_but_not_ranked(tmp_path):
     text, data = report(tmp_path, stored)
     assert data["V1"]["best"] == "bo-full"  # 2 runs of 10 do not rank, however close they got
     assert "| reps-eps1 (kept) (partial: not ranked) | 2 | 0.010 |" in text
+
+
+def test_the_config_keeps_the_new_bowl_section():
+    from leaderboard import CONFIG, _contextual_script
+
+    from torchlatent.cli.config import load_config
+
+    config = load_config(CONFIG, sections=_contextual_script().SECTION)
+    assert config["contextual"]["new_bowl_methods"] == ["mi-gplvm", "mi-gplvm-adaptive", "mi-gplvm-hybrid"]
