@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import importlib.util
 import json
 import math
 import statistics
@@ -260,11 +259,11 @@ def plot_curves(root: Path, out: Path) -> None:
 
 
 def _contextual_script():
-    """experiments/contextual.py as a module (the new-bowl jobs and its config section)."""
-    spec = importlib.util.spec_from_file_location("contextual_study", HERE / "contextual.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    """experiments/contextual.py (the new-bowl jobs and its config section), imported by name so
+    that its worker processes can import it too."""
+    import contextual
+
+    return contextual
 
 
 def run(config_path: Path, problems: list[str] | None, methods: list[str] | None) -> None:
