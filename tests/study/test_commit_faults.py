@@ -53,7 +53,9 @@ def check_files(path, confirmed: dict) -> None:
     assert len((path / "rollouts.jsonl").read_bytes().splitlines()) == len(confirmed)
     with (path / "history.csv").open(newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["phase"] != "demo"]
-    assert {int(r["rollout"]): float(r["reward"]) for r in rows} == confirmed and len(rows) == len(confirmed)
+    assert {int(r["rollout"]) for r in rows} == set(confirmed) and len(rows) == len(confirmed)
+    complete = {int(r["rollout"]): float(r["reward"]) for r in rows if r["state"] != "failed"}  # failed: empty
+    assert complete == {n: confirmed[n] for n in complete}
 
 
 FAULTS = [("write", "rollouts.jsonl"), ("fsync", "rollouts.jsonl"), ("write", "history.csv"),
