@@ -49,8 +49,8 @@ class RunDirectory:
 
     MARKER = ".torchlatent-run"
     LOCK = ".lock"
-    FILES = ("config.yaml", "study.json", "demos.npz", "method_state.pt", "rollouts.jsonl", "history.csv",
-             "summary.json", "history.json", "model.pt", "demo_rewards.jsonl", "best.mp4", "best.png")
+    FILES = ("config.yaml", "study.json", "demos.npz", "method_state.pt", "pending.json", "rollouts.jsonl",
+             "history.csv", "summary.json", "history.json", "model.pt", "demo_rewards.jsonl", "best.mp4", "best.png")
     FOLDERS = {"plots": ("learning_curve.png", "paths_3d.png", "latent.png"), "exchange": None}
 
     def __init__(self, path):
@@ -63,6 +63,7 @@ class RunDirectory:
     study = property(lambda self: self.path / "study.json")
     demos = property(lambda self: self.path / "demos.npz")
     method_state = property(lambda self: self.path / "method_state.pt")
+    pending = property(lambda self: self.path / "pending.json")
     rollouts = property(lambda self: self.path / "rollouts.jsonl")
     history_csv = property(lambda self: self.path / "history.csv")
     summary = property(lambda self: self.path / "summary.json")

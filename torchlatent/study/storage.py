@@ -26,10 +26,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from torchlatent.study.journal import ENTRY_KEYS, LOCK_WAIT_S, history_csv, history_row, write_pending
 from torchlatent.study.records import HistoryCSV
 from torchlatent.study.run_directory import RunDirectory, RunDirectoryError, read_bytes
-
-LOCK_WAIT_S = 30.0
 
 
 class InMemoryStorage:
@@ -86,18 +85,21 @@ class InMemoryStorage:
 
 class RunDirectoryStorage:
     """A study in a :class:`RunDirectory`: study.json, demos.npz, rollouts.jsonl (the trials,
-    append-only: the source of truth), method_state.pt and history.csv (derived).
+    append-only: the source of truth), method_state.pt, pending.json (its pending trials, for a
+    tell without torch: :mod:`torchlatent.study.journal`) and history.csv (derived).
 
     Every session takes the directory's lock (waiting up to ``LOCK_WAIT_S``) and checks that the
     directory still holds the run this storage opened (its run id): a directory re-created by
-    another process (``overwrite``) is refused rather than written into.
+    another process (``overwrite``) is refused rather than written into. A session reports a
+    change when method_state.pt or rollouts.jsonl changed since this storage last read or wrote
+    them (a trial told through pending.json changes only rollouts.jsonl).
     """
 
     def __init__(self, run: RunDirectory):
         self.run = run
         self.csv: HistoryCSV | None = None
         self.run_id: str | None = None
-        self._seen = None  # (inode, mtime, size) of method_state.pt as last read or written
+        self._seen = None  # (inode, mtime, size) of method_state.pt and rollouts.jsonl as last read or written
         self._holds: list[contextlib.ExitStack] = []  # of hold() bodies still waiting for the lock
 
     @property
@@ -129,9 +131,8 @@ class RunDirectoryStorage:
 
     def attach(self, spec: dict, n_demo: int) -> None:
         """Take the study's history.csv columns from its spec (and its number of demos)."""
-        context, self.n_demo = spec.get("context"), n_demo
-        self.csv = HistoryCSV(self.run.history_csv, spec["labels"]["method"], spec["labels"]["seed"],
-                              tuple(spec["metric_names"]), context)
+        self.n_demo = n_demo
+        self.csv = history_csv(self.run.history_csv, spec)
 
     # ------------------------------------------------------------------ access
     @contextlib.contextmanager
@@ -152,7 +153,7 @@ class RunDirectoryStorage:
     def session(self):
         with self.run.lock(LOCK_WAIT_S):
             self._check_run_id()
-            yield _stamp(self.run.method_state) != self._seen
+            yield self._stamps() != self._seen
 
     def _check_run_id(self) -> None:
         current = self.run.run_id
@@ -197,21 +198,27 @@ class RunDirectoryStorage:
                                     f"{state['n_finished']}: the file was cut; the study cannot be resumed")
         if tail and repair:
             run.cut_torn_tail(run.rollouts, tail)
-        self._seen = _stamp(run.method_state)
+        self._seen = self._stamps()
         return state, entries
 
     def commit(self, line: str) -> None:
         self.run.append_jsonl(self.run.rollouts, line)
+        self._seen = self._stamps()
 
     def record(self, trial, state) -> None:
         self.csv.append_row(self._row(trial))
         self.save_state(state)
 
     def save_state(self, state) -> None:
+        """Replace method_state.pt, then pending.json (the state's pending trials, if it has them)."""
+        state = state()
+        pending = state.pop("pending_trials", None)
         buffer = io.BytesIO()
-        torch.save(state(), buffer)
+        torch.save(state, buffer)
         self.run.write_atomic(self.run.method_state, buffer.getvalue())
-        self._seen = _stamp(self.run.method_state)
+        if pending is not None:
+            write_pending(self.run, buffer.getvalue(), state["n_finished"], pending)
+        self._seen = self._stamps()
 
     def repair(self, trials: list) -> None:
         """Rewrite history.csv from the trials unless it holds exactly their rows already (after
@@ -233,9 +240,10 @@ class RunDirectoryStorage:
         self.run.write_atomic(self.run.study, json.dumps(spec, indent=1).encode())
 
     def _row(self, trial) -> list:
-        metrics = {name: trial.info.get(name) for name in self.csv.metric_names}
-        error = trial.info.get("error", "") if trial.state == "failed" else ""
-        return self.csv.row(trial.number, trial.phase, trial.reward, metrics, trial.wall_time, error, trial.state)
+        return history_row(self.csv, trial.number, trial.phase, trial.reward, trial.info, trial.wall_time, trial.state)
+
+    def _stamps(self) -> tuple:
+        return _stamp(self.run.method_state), _stamp(self.run.rollouts)
 
 
 def open_storage(directory) -> InMemoryStorage | RunDirectoryStorage:
@@ -281,9 +289,6 @@ def check_state(state, path) -> dict:
         raise RunDirectoryError(f"{path} is not a method state (a dict with n_finished >= 0 and method); "
                                 "the run directory is damaged")
     return state
-
-
-ENTRY_KEYS = ("rollout", "phase", "reward", "wall_time", "info", "point", "weights", "commanded", "executed")
 
 
 def _stamp(path: Path):

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -36,12 +35,18 @@ from torchlatent._checks import DTYPE, as_tensor, check_positive_int
 from torchlatent.methods import Method, Proposal, make_method, warm_start_method
 from torchlatent.primitives.demos import DemoSet
 from torchlatent.study.earlier_runs import read_earlier_runs, resolve_runs
-from torchlatent.study.records import MAX_REWARD, is_finite_number
+from torchlatent.study.journal import (
+    FORMAT,
+    check_entry,
+    check_executed_shape,
+    check_recordable,
+    check_reward_value,
+    make_entry,
+    pending_trial,
+)
 from torchlatent.study.run_directory import RunDirectoryError
 from torchlatent.study.storage import open_storage
 from torchlatent.tasks.base import jsonable_info
-
-FORMAT = "torchlatent-study-1"
 
 
 @dataclass
@@ -212,14 +217,7 @@ class Study:
     def check_info(self, info: dict | None) -> dict:
         """``info`` as it would be recorded, or ValueError naming the key that cannot be: not
         JSON-like, a non-finite number anywhere, a metric that is not a finite number."""
-        info = jsonable_info(dict(info or {}))
-        _check_finite(info, "info")
-        for name in self.spec["metric_names"]:
-            value = info.get(name)
-            if value is not None and not is_finite_number(value):
-                raise ValueError(f"info[{name!r}] is the metric {name}: it must be a finite number or absent, "
-                                 f"got {value!r}")
-        return info
+        return check_recordable(jsonable_info(dict(info or {})), self.spec["metric_names"])
 
     def _finish(self, number: int, reward, executed, info, failed: bool) -> Trial:
         number = check_positive_int(number, "trial", minimum=0)
@@ -233,9 +231,7 @@ class Study:
             if executed is None:
                 executed = trial.trajectory
             executed = as_tensor(executed, "executed", ndim=2)
-            if executed.shape[1] != trial.trajectory.shape[1] or executed.shape[0] < 2:
-                raise ValueError(f"executed must have shape (T >= 2, {trial.trajectory.shape[1]}), "
-                                 f"got {tuple(executed.shape)}")
+            check_executed_shape(tuple(executed.shape), trial.trajectory.shape[1])
             if not torch.isfinite(executed).all():
                 raise ValueError("executed holds non-finite values")
             trial.reward = self._worst if failed else reward
@@ -303,7 +299,10 @@ class Study:
             yield
 
     def _state(self) -> dict:
-        return {"n_finished": len(self.trials), "method": self.method.state_dict()}
+        """The method's state; ``pending_trials`` (JSON) go to pending.json, not method_state.pt."""
+        pending = [pending_trial(t.number, t.phase, t.point.tolist(), t.weights.tolist(), t.trajectory.tolist(),
+                                 None if t.context is None else t.context.tolist()) for t in self.pending]
+        return {"n_finished": len(self.trials), "method": self.method.state_dict(), "pending_trials": pending}
 
     def _new_method(self) -> Method:
         spec = self.spec
@@ -396,50 +395,18 @@ def check_reward(reward) -> float:
         value = reward.item()
     elif isinstance(reward, np.ndarray | np.generic) and reward.size == 1:
         value = reward.item()
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"reward must be a finite number, got {reward!r} of type {type(reward).__name__}")
-    try:
-        value = float(value)
-    except OverflowError:
-        raise ValueError(f"reward must be a finite number of magnitude at most {MAX_REWARD:g}, "
-                         f"got {reward!r}") from None
-    if not math.isfinite(value):
-        raise ValueError(f"reward must be a finite number, got {reward!r}")
-    if abs(value) > MAX_REWARD:
-        raise ValueError(f"reward must be a finite number of magnitude at most {MAX_REWARD:g} (rescale the "
-                         f"rewards), got {reward!r}")
-    return value
-
-
-def _check_finite(value, name: str) -> None:
-    """ValueError naming the key of a non-finite (or float-overflowing) number in a JSON value."""
-    if isinstance(value, dict):
-        for key, item in value.items():
-            _check_finite(item, f"{name}[{key!r}]")
-    elif isinstance(value, list | tuple):
-        for k, item in enumerate(value):
-            _check_finite(item, f"{name}[{k}]")
-    elif isinstance(value, float) and not math.isfinite(value):
-        raise ValueError(f"{name} is {value!r}: a non-finite number cannot be recorded")
-    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > 2 ** 1023:
-        raise ValueError(f"{name} is too large to record as a number")
+    return check_reward_value(value, reward)
 
 
 def _entry(trial: Trial) -> dict:
-    entry = {"rollout": trial.number, "phase": trial.phase, "reward": trial.reward, "wall_time": trial.wall_time,
-             "state": trial.state, "info": trial.info, "point": trial.point.tolist(),
-             "weights": trial.weights.tolist(), "commanded": trial.trajectory.tolist(),
-             "executed": trial.executed.tolist()}
-    return entry if trial.context is None else {**entry, "context": trial.context.tolist()}
+    return make_entry(trial.number, trial.phase, trial.reward, trial.wall_time, trial.state, trial.info,
+                      trial.point.tolist(), trial.weights.tolist(), trial.trajectory.tolist(), trial.executed.tolist(),
+                      None if trial.context is None else trial.context.tolist())
 
 
 def _trial_from_entry(entry: dict, where: str) -> Trial:
     """The trial of a rollouts.jsonl entry, or RunDirectoryError naming ``where``."""
-    state = entry.get("state", "complete")
-    if state not in ("complete", "failed"):
-        raise RunDirectoryError(f"{where}: state must be 'complete' or 'failed', got {state!r}")
-    if not is_finite_number(entry["reward"]) or not isinstance(entry["info"], dict):
-        raise RunDirectoryError(f"{where}: the reward must be a finite number and info an object")
+    state = check_entry(entry, where)
     context = entry.get("context")
     try:
         as_t = lambda x: torch.tensor(x, dtype=DTYPE)
