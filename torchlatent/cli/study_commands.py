@@ -186,12 +186,18 @@ def _ask(args) -> int:
 
 
 def _tell(args) -> int:
-    from torchlatent.study.study import Study
+    from torchlatent.cli import journal_commands
 
     given = [v for v in (args.reward, *args.reward_option) if v is not None]
     if args.fail is not None:
         if given or args.executed or args.info:
             raise ValueError("--fail takes no reward, --executed or --info: the trial was not executed")
+        told = journal_commands.tell(Path(args.run_dir), args.trial, None, None, None, args.fail)
+        if told is not None:  # without torch: the method learns of it at the next ask
+            print(f"trial {args.trial}: failed ({args.fail}) recorded ({told[1]} finished)")
+            return 0
+        from torchlatent.study.study import Study
+
         study = Study.load(args.run_dir)
         trial = study.fail(args.trial, args.fail)
         print(f"trial {trial.number}: failed ({args.fail}) recorded ({study.n_finished} finished)")
@@ -206,6 +212,12 @@ def _tell(args) -> int:
         raise ValueError(f"--info is not valid JSON ({err})") from None
     if info is not None and not isinstance(info, dict):
         raise ValueError("--info must be a JSON object")
+    told = journal_commands.tell(Path(args.run_dir), args.trial, reward, info, args.executed, None)
+    if told is not None:
+        print(f"trial {args.trial}: reward {told[0]['reward']!r} recorded ({told[1]} finished)")
+        return 0
+    from torchlatent.study.study import Study
+
     study = Study.load(args.run_dir)
     executed = None
     if args.executed:
@@ -235,17 +247,9 @@ def _task_metrics(run_dir: Path, executed, reward: float, info: dict) -> dict:
     """The metrics the study's task declares, computed from the executed trajectory where the
     robot side did not report them (feeding: distance_m, score); none for external tasks or
     when the robot side reported every metric (the task is then not built)."""
-    import yaml
+    from torchlatent.cli.journal_commands import task_computes_metrics
 
-    from torchlatent.study.run_directory import RunDirectory
-
-    spec = RunDirectory.read_json(run_dir / "study.json")
-    if not spec["metric_names"] or all(name in info for name in spec["metric_names"]):
-        return {}
-    if not (run_dir / "config.yaml").is_file():
-        return {}
-    raw = yaml.safe_load((run_dir / "config.yaml").read_text())
-    if not isinstance(raw, dict) or raw.get("task", {}).get("name") == "external":
+    if not task_computes_metrics(run_dir, info):
         return {}
     from torchlatent.cli.config import load_config
     from torchlatent.cli.runner import make_task
@@ -258,10 +262,10 @@ def _task_metrics(run_dir: Path, executed, reward: float, info: dict) -> dict:
 
 
 def _status(args) -> int:
+    from torchlatent.cli.journal_commands import read_study
     from torchlatent.study.export import study_summary
-    from torchlatent.study.study import Study
 
-    study = Study.load(args.run_dir, read_only=True)
+    study = read_study(args.run_dir)  # from the JSON files where they allow it, without torch
     if args.json:
         print(json.dumps(study_summary(study), indent=2))
         return 0
@@ -277,10 +281,10 @@ def _status(args) -> int:
 
 
 def _trials(args) -> int:
+    from torchlatent.cli.journal_commands import read_study
     from torchlatent.study.export import TRIAL_COLUMNS, format_rows, trial_rows
-    from torchlatent.study.study import Study
 
-    study = Study.load(args.run_dir, read_only=True)
+    study = read_study(args.run_dir)
     columns = TRIAL_COLUMNS[:4] + tuple(study.spec["metric_names"]) + TRIAL_COLUMNS[4:]
     sys.stdout.write(format_rows(trial_rows(study), columns, args.format))
     return 0

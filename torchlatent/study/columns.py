@@ -5,16 +5,16 @@ timed, a ``time`` column in seconds over their mean duration; otherwise ``q0..``
 
 The names and duration are stored in study.json (``"columns": {"names": [...], "duration":
 seconds or null}``) when the study is made from CSV demos (:func:`describe_demos`).
+
+Torch is imported only by the functions that hand out or return tensors: ``tell`` reads an
+executed file through :func:`executed_rows` without it.
 """
 
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
-
-import torch
-
-from torchlatent._checks import DTYPE, as_tensor
 
 TIME, PHASE, DEMO = "time", "phase", "demo"
 MAX_ROWS = 1_000_000  # an executed file longer than this is refused before it is read whole
@@ -50,15 +50,24 @@ def describe_demos(source) -> dict | None:
 
 def read_columns(study) -> tuple[list[str], float | None]:
     """The study's DoF column names and duration in seconds (None: a ``phase`` column)."""
-    columns = study.spec.get("columns") or {}
-    r = study.data.trajectories[0].shape[1]
-    names = columns.get("names") or [f"q{j}" for j in range(r)]
+    return columns_of(study.spec, study.data.trajectories[0].shape[1])
+
+
+def columns_of(spec: dict, n_dof: int) -> tuple[list[str], float | None]:
+    """The DoF column names and duration in seconds (None: a ``phase`` column) of a study's spec
+    (study.json) whose trajectories have ``n_dof`` DoF."""
+    columns = spec.get("columns") or {}
+    names = columns.get("names") or [f"q{j}" for j in range(n_dof)]
     return names, columns.get("duration")
 
 
-def write_trajectory(destination, trajectory: torch.Tensor, names: list[str], duration: float | None) -> None:
-    """(T, r) ``trajectory`` as CSV to a path or a text stream: ``time`` (0..duration s) or
-    ``phase`` (0..1), then ``names``."""
+def write_trajectory(destination, trajectory, names: list[str], duration: float | None) -> None:
+    """(T, r) ``trajectory`` (a tensor) as CSV to a path or a text stream: ``time`` (0..duration s)
+    or ``phase`` (0..1), then ``names``."""
+    import torch
+
+    from torchlatent._checks import DTYPE
+
     if not hasattr(destination, "write"):
         with Path(destination).open("w", newline="") as f:
             write_trajectory(f, trajectory, names, duration)
@@ -70,18 +79,27 @@ def write_trajectory(destination, trajectory: torch.Tensor, names: list[str], du
         writer.writerow([repr(s), *(repr(v) for v in row)])
 
 
-def read_executed(study, number: int, path: Path) -> torch.Tensor:
-    """The executed (T, r) trajectory of trial ``number`` from ``path`` (columns as written by
-    :func:`write_trajectory`; DoF columns by name).
+def read_executed(study, number: int, path: Path):
+    """The executed (T, r) trajectory (a tensor) of trial ``number`` from ``path`` (columns as
+    written by :func:`write_trajectory`; DoF columns by name).
 
     Raises:
         ValueError: a missing column, a bad cell (naming file, line and column), fewer or more
             rows than the trial's trajectory, or a time/phase column that does not span what was
             asked (a truncated or foreign file).
     """
+    from torchlatent._checks import as_tensor
+
     names, duration = read_columns(study)
     pending = {t.number: t for t in study.pending}
     expected = pending[number].trajectory.shape[0] if number in pending else None
+    return as_tensor(executed_rows(path, names, duration, number, expected), f"--executed {path}", ndim=2)
+
+
+def executed_rows(path: Path, names: list[str], duration: float | None, number: int,
+                  expected: int | None) -> list[list[float]]:
+    """The rows of an executed file, as :func:`read_executed` reads them (``expected``: the rows
+    trial ``number`` was asked with, None: unchecked), as lists of floats."""
     clock = PHASE if duration is None else TIME
     rows = []
     with Path(path).open(encoding="utf-8-sig", newline="") as f:
@@ -112,4 +130,11 @@ def read_executed(study, number: int, path: Path) -> torch.Tensor:
         if abs(times[0]) > SPAN_TOLERANCE * end or abs(times[-1] - end) > SPAN_TOLERANCE * max(end, 1.0):
             raise ValueError(f"--executed {path}: column {clock!r} runs from {times[0]!r} to {times[-1]!r}, "
                              f"but the trial was asked from 0 to {end!r}")
-    return as_tensor(rows, f"--executed {path}", ndim=2)
+    return rows
+
+
+def finite_rows(rows: list[list[float]], path) -> list[list[float]]:
+    """``rows`` of an executed file, or ValueError when one holds NaN or inf (as ``as_tensor``)."""
+    if not all(math.isfinite(v) for row in rows for v in row):
+        raise ValueError(f"--executed {path} contains NaN or inf")
+    return rows
