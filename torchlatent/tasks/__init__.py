@@ -1,17 +1,29 @@
-"""Tasks the learning loop can act in."""
+"""Tasks the learning loop can act in.
 
-from torchlatent.tasks.feeding import FeedingTask
-from torchlatent.tasks.interactive import InteractiveTask
-from torchlatent.tasks.point_reach import PointReachTask
-from torchlatent.tasks.via_point import ViaPointTask
+The task classes are imported on first use: the study commands, which need only
+:mod:`torchlatent.tasks.base`, do not load MuJoCo, the kinematics or matplotlib.
+"""
 
-__all__ = ["FeedingTask", "GymnasiumTask", "InteractiveTask", "PointReachTask", "ViaPointTask"]
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "FeedingTask": "torchlatent.tasks.feeding",
+    "GymnasiumTask": "torchlatent.tasks.gymnasium",  # needs gymnasium (the [gym] extra)
+    "InteractiveTask": "torchlatent.tasks.interactive",
+    "PointReachTask": "torchlatent.tasks.point_reach",
+    "ViaPointTask": "torchlatent.tasks.via_point",
+}
+
+__all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str):
-    # GymnasiumTask is imported on first use: the package imports without gymnasium (the [gym] extra)
-    if name == "GymnasiumTask":
-        from torchlatent.tasks.gymnasium import GymnasiumTask
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(_EXPORTS[name]), name)
 
-        return GymnasiumTask
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
