@@ -11,7 +11,6 @@ method. The names below are imported on first use, so ``import torchlatent`` sta
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 
 _EXPORTS = {
     "DemoSet": "torchlatent.primitives.demos",
@@ -41,13 +40,20 @@ _EXPORTS = {
     "Task": "torchlatent.tasks.base",
 }
 
-try:
-    __version__ = version("torchlatent")
-except PackageNotFoundError:  # a source checkout on sys.path, not installed
-    __version__ = "0+unknown"
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("torchlatent")
+    except PackageNotFoundError:  # a source checkout on sys.path, not installed
+        return "0+unknown"
 
 
 def __getattr__(name: str):
+    if name == "__version__":  # read from the installed metadata on first use (importlib.metadata costs ~30 ms)
+        globals()["__version__"] = value = _version()
+        return value
     if name not in _EXPORTS:
         raise AttributeError(f"module 'torchlatent' has no attribute {name!r}")
     value = getattr(importlib.import_module(_EXPORTS[name]), name)
@@ -56,7 +62,7 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS])
+    return sorted({*globals(), *_EXPORTS, "__version__"})
 
 
 __all__ = sorted(_EXPORTS)

@@ -233,3 +233,10 @@ def test_status_and_trials_from_the_files_match_the_loaded_study(tmp_path, reach
     (run / "pending.json").unlink()  # the same commands through Study.load
     assert [cli(capsys, *command, run) for command in (["status"], ["status", "--json"], ["trials"])] == fast
     assert "pending: 4" in fast[0] and "best: trial 3 (search), reward -0.05" in fast[0]
+
+
+def test_the_package_reads_its_version_only_when_asked():
+    code = ("import sys, torchlatent; loaded = 'importlib.metadata' in sys.modules; "
+            "from importlib.metadata import version; assert torchlatent.__version__ == version('torchlatent'); "
+            "print(loaded)")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout == "False\n"
