@@ -10,11 +10,14 @@ computes its metrics from the executed trajectory (the task, MuJoCo, needs torch
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 from torchlatent.study.journal import open_journal
 from torchlatent.study.journal import tell as journal_tell
 from torchlatent.study.run_directory import RunDirectory
+
+logger = logging.getLogger(__name__)
 
 
 def tell(run_dir: Path, number: int, reward: float | None, info: dict | None, executed: str | None,
@@ -24,6 +27,7 @@ def tell(run_dir: Path, number: int, reward: float | None, info: dict | None, ex
     if executed:
         if task_computes_metrics(run_dir, info or {}):
             return None
+        warn_unrecorded_metrics(run_dir, info or {})
         read = _executed_reader(Path(executed), number)
     return journal_tell(run_dir, number, reward, info, read, error)
 
@@ -35,6 +39,18 @@ def _executed_reader(path: Path, number: int):
         return finite_rows(executed_rows(path, *columns_of(spec, n_dof), number, n_rows), path)
 
     return read
+
+
+def warn_unrecorded_metrics(run_dir: Path, info: dict) -> None:
+    """Warn, naming them, about the metrics the study declares and ``info`` lacks when it has no
+    config.yaml to build the task that computes them (a study created with ``Study.create``)."""
+    if (run_dir / "config.yaml").is_file():
+        return
+    missing = [name for name in RunDirectory.read_json(run_dir / "study.json")["metric_names"] if name not in info]
+    if missing:
+        logger.warning("the metrics %s are not recorded: %s has no config.yaml to build the task that computes "
+                       "them (a study created with Study.create); give them with --info '{%s}'",
+                       ", ".join(missing), run_dir, ", ".join(f'"{name}": VALUE' for name in missing))
 
 
 def task_computes_metrics(run_dir: Path, info: dict) -> bool:

@@ -263,17 +263,9 @@ def _task_metrics(run_dir: Path, executed, reward: float, info: dict) -> dict:
     when the robot side reported every metric (the task is then not built). A study created
     from Python has no config.yaml to build its task from: the metrics it declares and --info
     did not give are then not recorded, with a warning naming them."""
-    from torchlatent.cli.journal_commands import task_computes_metrics
-    from torchlatent.study.run_directory import RunDirectory
+    from torchlatent.cli.journal_commands import task_computes_metrics, warn_unrecorded_metrics
 
-    if not (run_dir / "config.yaml").is_file():
-        missing = [name for name in RunDirectory.read_json(run_dir / "study.json")["metric_names"]
-                   if name not in info]
-        if missing:
-            logger.warning("the metrics %s are not recorded: %s has no config.yaml to build the task that "
-                           "computes them (a study created with Study.create); give them with --info '{%s}'",
-                           ", ".join(missing), run_dir, ", ".join(f'"{name}": VALUE' for name in missing))
-        return {}
+    warn_unrecorded_metrics(run_dir, info)
     if not task_computes_metrics(run_dir, info):
         return {}
     from torchlatent.cli.config import load_config
