@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+import torchlatent.methods as methods
 from torchlatent.cli import main
 from torchlatent.cli.config import ConfigError, load_config
 
@@ -31,6 +32,7 @@ TINY = ["budget=3", "task.n_demos=12", "method.n_seed=3", "output.plots=false", 
 
 
 def test_a_method_registered_in_the_users_module_runs_from_yaml_and_the_cli(tmp_path, monkeypatch):
+    monkeypatch.setattr(methods, "_REGISTRY", dict(methods._REGISTRY))  # my-reps stays in this test
     (tmp_path / "user_methods_a.py").write_text("import torchlatent\n" + PLUGIN.format(cls="MyReps", name="my-reps")
                                                 + "\ntorchlatent.register(MyReps)\n")
     monkeypatch.syspath_prepend(str(tmp_path))
