@@ -194,6 +194,9 @@ def test_journal_tells_refuse_what_study_tell_refuses_and_write_nothing(tmp_path
                           ([number, "-1", "--executed", short], "1 rows, but trial 0 was asked with 20")]:
         assert main(["tell", str(run), *map(str, args)]) == 2
         assert message in capsys.readouterr().err
+    with pytest.raises(ValueError, match="info must hold JSON values only"):
+        journal.tell(run, number, -1.0, {"x": object()})
+    assert (run / "rollouts.jsonl").read_bytes() == rollouts
     real = os.write
 
     def full_disk(fd, data):

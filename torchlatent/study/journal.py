@@ -259,6 +259,7 @@ def tell(path, number, reward: float | None = None, info: dict | None = None, ex
     to repair first).
 
     Args:
+        info: JSON values (as ``json.loads`` gives them), checked as :meth:`Study.check_info` does.
         executed: a callable ``executed(spec, n_rows, n_dof) -> rows`` reading the executed
             trajectory (T, r) as lists of floats, given study.json and the rows and DoF the trial
             was asked with; None: the commanded trajectory.
@@ -292,7 +293,11 @@ def tell(path, number, reward: float | None = None, info: dict | None = None, ex
         entry = make_entry(number, trial["phase"], reward, time.time() - spec["created"],
                            "failed" if failed else "complete", info, trial["point"], trial["weights"], commanded,
                            rows, trial.get("context"))
-        run.append_jsonl(run.rollouts, json.dumps(entry, allow_nan=False))  # the commit point
+        try:
+            line = json.dumps(entry, allow_nan=False)
+        except (TypeError, ValueError) as err:  # info of a Python caller that is not JSON
+            raise ValueError(f"trial {number} cannot be recorded: info must hold JSON values only ({err})") from None
+        run.append_jsonl(run.rollouts, line)  # the commit point
         try:
             writer = history_csv(run.history_csv, spec)
             writer.append_row(history_row(writer, number, entry["phase"], reward, info, entry["wall_time"],
