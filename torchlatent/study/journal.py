@@ -163,7 +163,34 @@ class TrialRecord:
     wall_time: float | None = None
 
 
-class Journal:
+class StudyView:
+    """What a study's readers see of its ``spec``, ``trials`` and ``sign``, shared by
+    :class:`~torchlatent.study.study.Study` and the torch-free :class:`Journal`."""
+
+    @property
+    def best_trial(self):
+        """The finished trial with the highest reward, or the lowest for ``direction="minimize"``
+        (None before the first)."""
+        done = [t for t in self.trials if t.state == "complete"]
+        return max(done, key=lambda t: self.sign * t.reward) if done else None
+
+    @property
+    def n_finished(self) -> int:
+        return len(self.trials)
+
+    @property
+    def n_trials(self) -> int | None:
+        """All trials (seed trials included) after which ``ask`` refuses; None: no end."""
+        return self.spec["budget"]
+
+    @property
+    def budget(self) -> int | None:
+        """The same as :attr:`n_trials` (all trials), kept for existing code; study.json keeps it
+        under this name."""
+        return self.spec["budget"]
+
+
+class Journal(StudyView):
     """A study read from its JSON files, without torch: the attributes of a
     :class:`~torchlatent.study.study.Study` that :mod:`torchlatent.study.export` and
     ``torchlatent status`` read (``spec``, ``trials``, ``pending``, ``best_trial``, ``n_finished``,
@@ -186,19 +213,6 @@ class Journal:
     @property
     def sign(self) -> float:
         return sign_of(self.direction)
-
-    @property
-    def best_trial(self) -> TrialRecord | None:
-        done = [t for t in self.trials if t.state == "complete"]
-        return max(done, key=lambda t: self.sign * t.reward) if done else None
-
-    @property
-    def n_finished(self) -> int:
-        return len(self.trials)
-
-    @property
-    def budget(self) -> int | None:
-        return self.spec["budget"]
 
     @property
     def data(self) -> SimpleNamespace:

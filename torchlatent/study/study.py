@@ -37,6 +37,7 @@ from torchlatent.primitives.demos import DemoSet
 from torchlatent.study.earlier_runs import read_earlier_runs, resolve_runs
 from torchlatent.study.journal import (
     FORMAT,
+    StudyView,
     check_entry,
     check_executed_shape,
     check_recordable,
@@ -82,7 +83,7 @@ class Trial:
                 f"trajectory=<{tuple(self.trajectory.shape)}>, weights=<{tuple(self.weights.shape)}>)")
 
 
-class Study:
+class Study(StudyView):
     """The ask/tell loop of one method on one set of demonstrations; see the module docstring.
 
     Build with :meth:`create` or :meth:`load`. The trials live in a storage
@@ -295,28 +296,6 @@ class Study:
     def pending(self) -> list[Trial]:
         """Trials asked for and not yet told, by number."""
         return [self._trial(p) for p in sorted(self.method.pending.values(), key=lambda p: p.id)]
-
-    @property
-    def best_trial(self) -> Trial | None:
-        """The finished trial with the highest reward, or the lowest for ``direction="minimize"``
-        (None before the first)."""
-        done = [t for t in self.trials if t.state == "complete"]
-        return max(done, key=lambda t: self.sign * t.reward) if done else None
-
-    @property
-    def n_finished(self) -> int:
-        return len(self.trials)
-
-    @property
-    def n_trials(self) -> int | None:
-        """All trials (seed trials included) after which ``ask`` refuses; None: no end."""
-        return self.spec["budget"]
-
-    @property
-    def budget(self) -> int | None:
-        """The same as :attr:`n_trials` (all trials), kept for existing code; study.json keeps it
-        under this name."""
-        return self.spec["budget"]
 
     @property
     def search_budget(self) -> int | None:
