@@ -22,6 +22,12 @@ import torch
 from torchlatent._checks import DTYPE, as_tensor, check_positive_int
 
 
+def improves(best_before: float, rewards: torch.Tensor, margin: float = 1e-3) -> bool:
+    """Whether the best of ``rewards`` (n,) beats the incumbent's ``best_before`` by more than
+    ``margin * |best_before|``: a trust region's success."""
+    return bool(rewards.max() > best_before + margin * abs(best_before))
+
+
 class TrustRegion:
     """Side length and success/failure counters of one trust region.
 
@@ -64,8 +70,7 @@ class TrustRegion:
         Returns:
             whether the batch was a success.
         """
-        rewards = as_tensor(rewards, "rewards", ndim=1)
-        success = bool(rewards.max() > best_before + self.margin * abs(best_before))
+        success = improves(best_before, as_tensor(rewards, "rewards", ndim=1), self.margin)
         self.n_success, self.n_failure = (self.n_success + 1, 0) if success else (0, self.n_failure + 1)
         if self.n_success == self.success_tolerance:
             self.length, self.n_success = min(2.0 * self.length, self.length_max), 0

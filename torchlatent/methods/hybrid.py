@@ -69,7 +69,7 @@ from torchlatent._checks import DTYPE
 from torchlatent.bo import optimizer_from_state_dict
 from torchlatent.bo.contextual import ContextualOptimizer
 from torchlatent.bo.optimizer import BayesianOptimizer
-from torchlatent.bo.trust_region import TrustRegion, lengthscales_of
+from torchlatent.bo.trust_region import TrustRegion, improves, lengthscales_of
 from torchlatent.methods.adaptive import AdaptiveMIGPLVM
 from torchlatent.methods.base import Proposal
 from torchlatent.methods.options import Option
@@ -78,8 +78,7 @@ from torchlatent.methods.warm_start import WarmStart
 DESIGNS = ("handover", "grow", "portfolio")
 CONTEXT_PRIORS = ("seen", "task")
 ALLOCATIONS = ("switch", "thompson")
-ARMS = ("latent", "full")
-STAGES = ("latent", "full")  # the arm that proposes the next search batch
+ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
 def seen_context_scale(contexts: torch.Tensor, context: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
@@ -220,6 +219,11 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     def ask_limit(self) -> int | None:
         return super().ask_limit() if self.stage == "latent" else None
 
+    @property
+    def _thompson(self) -> bool:
+        """Whether Thompson sampling picks the arm (rather than a stall rule)."""
+        return self.options["design"] == "portfolio" and self.options["allocation"] == "thompson"
+
     def _draw_arm(self) -> str:
         """Thompson sampling: the arm whose Beta(1 + successes, 1 + failures) draw is larger."""
         rng = np.random.default_rng([self.seed, self.n_proposed])
@@ -228,8 +232,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         return ARMS[int(draws.argmax())]
 
     def _propose(self, n: int, pending: list[Proposal]):
-        thompson = self.options["design"] == "portfolio" and self.options["allocation"] == "thompson"
-        if thompson and not self.seed_queue.numel() and not self.first_queue.shape[0] and self.obs_W.shape[0] >= 2:
+        seeds_done = not self.seed_queue.numel() and not self.first_queue.shape[0]
+        if self._thompson and seeds_done and self.obs_W.shape[0] >= 2:
             self.stage = self._draw_arm()
             if self.stage == "full" and self.full is None:
                 self._start_full()
@@ -265,13 +269,12 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                     self.full_region.restart()
         if best_before is None or not searched.any():
             return
-        threshold = best_before + 1e-3 * abs(best_before)
         for arm, made in enumerate((searched & ~by_full, searched & by_full)):
             if made.any():
-                self.arm_record[arm, 0 if float(rewards[made].max()) > threshold else 1] += 1
-        if self.options["design"] == "portfolio" and self.options["allocation"] == "thompson":
+                self.arm_record[arm, 0 if improves(best_before, rewards[made]) else 1] += 1
+        if self._thompson:
             return
-        improved = float(rewards[searched].max()) > threshold
+        improved = improves(best_before, rewards[searched])
         self.n_stall = 0 if improved else self.n_stall + 1
         if self.n_stall < self.options["stall"]:
             return
