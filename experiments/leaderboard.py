@@ -135,17 +135,25 @@ def keep_rows(data: dict, kept: dict) -> None:
                 target["methods"][method] = {**_loose(row), "kept": True}
 
 
+def finished_runs(root: Path) -> dict[str, dict[str, list[Path]]]:
+    """Per problem folder under ``root`` (the new bowl aside), its finished runs by method, in
+    name order; problems without finished runs are left out."""
+    problems = sorted(p for p in root.iterdir() if p.is_dir() and p.name != "new-bowl") if root.is_dir() else []
+    runs = {}
+    for problem in problems:
+        try:
+            runs[problem.name] = collect(problem)
+        except ValueError:
+            continue
+    return runs
+
+
 def report(root: Path, kept: dict | None = None) -> tuple[str, dict]:
     """The Markdown table and its data (with the rows of ``kept`` that the runs lack)."""
     data, lines = {}, []
-    problems = [p for p in root.iterdir() if p.is_dir() and p.name != "new-bowl"] if root.is_dir() else []
-    for problem in problems:
-        try:
-            groups = collect(problem)
-        except ValueError:
-            continue
-        kind = kind_of(problem.name)
-        data[problem.name] = {"kind": kind, "methods": {m: figures(kind, runs) for m, runs in groups.items()}}
+    for name, groups in finished_runs(root).items():
+        kind = kind_of(name)
+        data[name] = {"kind": kind, "methods": {m: figures(kind, runs) for m, runs in groups.items()}}
     new = new_bowl_rows(root) if (root / "new-bowl").is_dir() else {}
     if new:
         data["new-bowl"] = {"kind": "new-bowl", "methods": new}
@@ -227,14 +235,7 @@ def plot_curves(root: Path, out: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    problems = sorted(p for p in root.iterdir() if p.is_dir() and p.name != "new-bowl") if root.is_dir() else []
-    groups = {}
-    for problem in problems:
-        try:
-            groups[problem.name] = collect(problem)
-        except ValueError:
-            continue
-    groups = {name: methods for name, methods in groups.items() if len(methods) > 1}  # a comparison
+    groups = {name: methods for name, methods in finished_runs(root).items() if len(methods) > 1}  # a comparison
     if not groups:
         raise SystemExit(f"{root} holds no problem with finished runs of two methods")
     labels = list(dict.fromkeys(m for methods in groups.values() for m in methods))
