@@ -73,3 +73,32 @@ def test_ray_sweep_on_a_local_cluster(local_sweep, tmp_path):
     assert any("mi-gplvm seed 1: FAILED: ConfigError:" in line for line in lines)
     assert any("mi-gplvm seed 0: best" in line for line in lines)
     assert rows(tmp_path / "mi-gplvm" / "seed0") == rows(out / "mi-gplvm" / "seed0")
+
+
+def test_a_terminated_sweep_ends_its_workers_and_resumes(tmp_path):
+    """SIGTERM to the sweep process alone: no worker goes on writing; running it again finishes."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import time
+
+    overrides = [*TINY, "budget=40", f"output.dir={tmp_path}"]
+    proc = subprocess.Popen([sys.executable, "-m", "torchlatent.cli", "sweep", "experiments/configs/feeding.yaml",
+                             *overrides], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    journals = [tmp_path / "mi-gplvm" / f"seed{k}" / "rollouts.jsonl" for k in (0, 1)]
+    deadline = time.time() + 180
+    while time.time() < deadline and not all(j.exists() and len(j.read_text().splitlines()) >= 3 for j in journals):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "run the sweep again to continue it" in err
+    written = [j.read_bytes() for j in journals]
+    time.sleep(3)
+    assert [j.read_bytes() for j in journals] == written  # the workers ended with the sweep
+    assert not any((j.parent / "summary.json").exists() for j in journals)
+    assert main(["sweep", "experiments/configs/feeding.yaml", *overrides]) == 0
+    for journal in journals:
+        trials = [json.loads(line)["rollout"] for line in journal.read_text().splitlines()]
+        assert trials == list(range(42)) and (journal.parent / "summary.json").exists()

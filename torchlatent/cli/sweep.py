@@ -12,6 +12,8 @@ from __future__ import annotations
 import copy
 import json
 import multiprocessing
+import signal
+import threading
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -91,13 +93,41 @@ def run_sweep(config: dict) -> Iterator[str]:
 
 
 def _local_outcomes(config: dict, runs: list[tuple[str, dict]]):
-    """(label, config, result, error) of each run as it ends, from a spawned process pool."""
+    """(label, config, result, error) of each run as it ends, from a spawned process pool.
+
+    Interrupted (Ctrl-C, or SIGTERM to this process alone), the workers are ended with it, so no
+    run goes on writing behind a sweep that was stopped; every finished trial is on disk.
+    """
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=config["sweep"]["workers"], mp_context=context) as pool:
+    pool = ProcessPoolExecutor(max_workers=config["sweep"]["workers"], mp_context=context)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None
+    try:
         futures = {pool.submit(run_one, run): (label, run) for label, run in runs}
         for future in as_completed(futures):
             error = future.exception()
             yield *futures[future], (None if error else future.result()), error
+    except BaseException:
+        _end_workers(pool)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _end_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate the pool's worker processes now (``terminate_workers`` from Python 3.14 on)."""
+    terminate = getattr(pool, "terminate_workers", None)
+    if terminate is not None:
+        terminate()
+        return
+    for process in list((pool._processes or {}).values()):
+        process.terminate()
 
 
 def _ray_outcomes(config: dict, runs: list[tuple[str, dict]]):
