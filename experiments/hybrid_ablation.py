@@ -47,7 +47,6 @@ VARIANTS = {
     "portfolio-m0-ts-x0.5": {**THOMPSON, "full_expand": 0.5},  # the domain grows where the incumbent presses
     "portfolio-m0-ts-x1": {**THOMPSON, "full_expand": 1.0},
     "portfolio-m0-ts-p3": {**THOMPSON, "full_prior": 3},  # the latent arm first: full arm's prior Beta(1, 4)
-    "portfolio-m0-nominee": {**THOMPSON, "allocation": "nominee"},  # the full-space surrogate's EI picks the arm
 }
 PEERS = ("bo-full", "mi-gplvm-adaptive", "reps", "turbo-full", "cmaes")  # run with their defaults as references
 

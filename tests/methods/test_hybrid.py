@@ -131,8 +131,7 @@ def test_portfolio_switches_arms_at_each_stall_and_both_keep_every_observation(s
 DESIGNS = {"handover": {"design": "handover"}, "grow": {"design": "grow"},
            "portfolio": {"design": "portfolio", "allocation": "switch"},
            "thompson": {"design": "portfolio", "allocation": "thompson"},
-           "expand": {"design": "portfolio", "allocation": "switch", "full_expand": 1.0},
-           "nominee": {"design": "portfolio", "allocation": "nominee"}}
+           "expand": {"design": "portfolio", "allocation": "switch", "full_expand": 1.0}}
 
 
 def test_thompson_allocation_credits_each_arm_with_its_own_batches(setting):
@@ -148,34 +147,6 @@ def test_thompson_allocation_credits_each_arm_with_its_own_batches(setting):
     failures = method.arm_record[:, 1].tolist()
     assert failures == [arms.count("latent"), arms.count("full")] and method.arm_record[:, 0].sum() == 0
     assert method.n_stalls == 0  # Thompson sampling has no stall rule
-
-
-def test_nominee_allocation_proposes_the_arm_whose_nominee_has_the_larger_expected_improvement(setting):
-    task, data = setting
-    method = build(data, seed=2, design="portfolio", allocation="nominee")
-    drive(method, task, data, 4)
-    arms = []
-    for _ in range(8):
-        twin = build(data, seed=2, design="portfolio", allocation="nominee")
-        twin.load_state_dict(method.state_dict())
-        if twin.full is None:
-            twin._start_full()
-        latent = twin.surrogate.suggest(1, None, bounds=twin._search_box())
-        full = twin._full_nominees(1, [])
-        gains = twin.expected_improvement(torch.cat([twin.full_points(twin.decode(latent)), full]))
-        mean, std = twin.full.predict(full)  # the closed form against a Monte-Carlo estimate
-        draws = mean + std * torch.randn(200_000, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
-        best = twin.target(twin.obs_R).max()
-        assert torch.allclose(gains[1], (draws - best).clamp_min(0).mean(), rtol=0.02, atol=1e-6)
-        [p] = method.ask()
-        arms.append(method.stage)
-        expected = (twin.decode(latent)[0], latent[0]) if gains[0] >= gains[1] else (
-            twin.full_mean + twin.full_scale * full[0], full[0])
-        assert method.stage == ("latent" if gains[0] >= gains[1] else "full")
-        assert torch.allclose(p.weights, expected[0]) and torch.allclose(p.point, expected[1])
-        method.tell([p], [reward_of(task, data, p.weights)])
-    assert method.n_stalls == 0 and method.arm_record.sum() == 8  # no stall rule; each batch credits its arm
-    assert "full" in arms
 
 
 @pytest.mark.parametrize("design", DESIGNS)

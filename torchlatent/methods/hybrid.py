@@ -87,7 +87,7 @@ from torchlatent.methods.warm_start import WarmStart
 
 DESIGNS = ("handover", "grow", "portfolio")
 CONTEXT_PRIORS = ("seen", "task")
-ALLOCATIONS = ("switch", "thompson", "nominee")
+ALLOCATIONS = ("switch", "thompson")
 ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
@@ -257,11 +257,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         """Whether Thompson sampling picks the arm (rather than a stall rule)."""
         return self.options["design"] == "portfolio" and self.options["allocation"] == "thompson"
 
-    @property
-    def _nominee(self) -> bool:
-        """Whether the full-space surrogate picks between both arms' nominees (rather than a stall rule)."""
-        return self.options["design"] == "portfolio" and self.options["allocation"] == "nominee"
-
     def _draw_arm(self) -> str:
         """Thompson sampling: the arm whose Beta(1 + successes, 1 + failures) draw is larger (the
         full arm's failures counted from ``full_prior``)."""
@@ -277,46 +272,10 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             self.stage = self._draw_arm()
             if self.stage == "full" and self.full is None:
                 self._start_full()
-        elif self._nominee and seeds_done and self.obs_W.shape[0] >= 2:
-            if self.full is None:
-                self._start_full()
-            return self._propose_nominees(n, pending)
         if self.stage == "latent":
             return super()._propose(n, pending)
-        return self._propose_full(n, pending, self._full_nominees(n, pending))
-
-    def _full_nominees(self, n: int, pending: list[Proposal]) -> torch.Tensor:
-        """The full arm's n search points (n, D) in its trust region, given the pending proposals."""
         waiting = [self.full_points(p.weights[None])[0] for p in pending]
-        return self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
-
-    def _propose_nominees(self, n: int, pending: list[Proposal]):
-        """``allocation: nominee``: both arms nominate n points; the batch whose best nominee has
-        the larger expected improvement under the full-space surrogate is proposed."""
-        waiting = [self.pending_points[p.id] for p in pending]
-        latent = self.surrogate.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._search_box())
-        latent_weights = self.decode(latent)
-        full = self._full_nominees(n, pending)
-        gain = self.expected_improvement(torch.cat([self.full_points(latent_weights), full]))
-        self.stage = "latent" if gain[:n].max() >= gain[n:].max() else "full"
-        if self.stage == "full":
-            return self._propose_full(n, pending, full)
-        self._count_faces(latent)
-        for i, point in enumerate(latent):
-            self.pending_points[self.n_proposed + i] = point
-        return [(w, x, "search") for w, x in zip(latent_weights, latent)]
-
-    def expected_improvement(self, U: torch.Tensor) -> torch.Tensor:
-        """(M,) expected improvement of points U (M, D) in demo units over the run's best target
-        under the full-space surrogate (Jones, Schonlau & Welch, J. Glob. Optim. 1998, Eq. 15)."""
-        mean, std = self.full.predict(U)
-        std = std.clamp_min(1e-12)
-        gap = mean - self.target(self.obs_R).max()
-        normal = torch.distributions.Normal(torch.zeros((), dtype=DTYPE), torch.ones((), dtype=DTYPE))
-        return gap * normal.cdf(gap / std) + std * normal.log_prob(gap / std).exp()
-
-    def _propose_full(self, n: int, pending: list[Proposal], points: torch.Tensor):
-        """The full arm's proposals of search points (n, D) in demo units."""
+        points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
         weights = self.full_mean + self.full_scale * points
         if self.options["design"] == "portfolio":  # the latent arm keeps every observation
             for i, w in enumerate(weights):
@@ -350,7 +309,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         for arm, made in enumerate((searched & ~by_full, searched & by_full)):
             if made.any():
                 self.arm_record[arm, 0 if improves(best_before, rewards[made]) else 1] += 1
-        if self._thompson or self._nominee:
+        if self._thompson:
             return
         improved = improves(best_before, rewards[searched])
         self.n_stall = 0 if improved else self.n_stall + 1
