@@ -47,6 +47,8 @@ VARIANTS = {
     "portfolio-m0-ts-x0.5": {**THOMPSON, "full_expand": 0.5},  # the domain grows where the incumbent presses
     "portfolio-m0-ts-x1": {**THOMPSON, "full_expand": 1.0},
     "portfolio-m0-ts-p3": {**THOMPSON, "full_prior": 3},  # the latent arm first: full arm's prior Beta(1, 4)
+    "portfolio-m0-ts-floor1": {**THOMPSON, "mi_floor": 1.0},  # the latent arm's GPLVM unweighted (MI floored at 1)
+    "portfolio-m0-ts-L0.8": {**THOMPSON, "full_length_init": 0.8},  # the full arm's first trust region twice as wide
 }
 PEERS = ("bo-full", "mi-gplvm-adaptive", "reps", "turbo-full", "cmaes")  # run with their defaults as references
 
