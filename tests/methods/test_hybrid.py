@@ -33,6 +33,7 @@ def test_registered_with_the_adaptive_options_and_its_own():
     cls = registry()["mi-gplvm-hybrid"]
     assert cls is HybridMIGPLVM and set(registry()["mi-gplvm-adaptive"].OPTIONS) < set(cls.OPTIONS)
     assert cls.defaults()["design"] == "portfolio" and cls.defaults()["allocation"] == "thompson"
+    assert cls.defaults()["reward_transform"] == "auto"
     assert cls.supports_warm_start
 
 
@@ -263,6 +264,7 @@ def test_options_are_checked():
                           ({"full_length_init": 2.0}, "full_length_init"),
                           ({"full_failure_tolerance": 0}, "full_failure_tolerance"), ({"grow_dims": 0}, "grow_dims"),
                           ({"context_prior": "fixed"}, "context_prior"), ({"stall": 2.5}, "stall"),
+                          ({"reward_transform": "sqrt"}, "reward_transform"),
                           ({"design": "grow", "explore": "residual"}, "explore"), ({"rank_k": 0.0}, "rank_k")]:
         with pytest.raises(ValueError, match=name):
             make_method("mi-gplvm-hybrid", W, R, n_seed=4, latent_dim=2, **options)
@@ -300,6 +302,28 @@ def test_warm_start_uses_earlier_runs_through_the_hand_over(setting, prior, desi
     if method.stage == "full":  # earlier rollouts enter the full-space surrogate at their contexts
         assert method.full.train_C.shape[0] == 6 + method.obs_W.shape[0]
     assert method.n_stalls >= 1 if design == "handover" else method.arm_record.sum() >= 1
+
+
+@pytest.mark.parametrize("chosen, scratch, warm", [("auto", "log", "none"), ("log", "log", "log"),
+                                                   ("none", "none", "none")])
+def test_reward_transform_auto_is_log_from_scratch_and_raw_when_warm_started(setting, chosen, scratch, warm):
+    task, data = setting
+    earlier = _earlier(data, task)
+    cold, hot = (build(data, seed=0, stall=1, reward_transform=chosen) for _ in range(2))
+    hot.warm_start(earlier)
+    assert (cold.reward_transform(), hot.reward_transform()) == (scratch, warm)
+    R = earlier.rewards
+    assert torch.equal(hot.surrogate.train_R, R if warm == "none" else -torch.log(-R))
+    drive(hot, task, data, 6, batch=2)  # both arms' surrogates model the same target
+    if hot.full is not None:
+        assert torch.equal(hot.full.train_R[-hot.obs_R.shape[0]:], hot.target(hot.obs_R))
+    assert torch.equal(cold.target(R), R if scratch == "none" else -torch.log(-R))
+
+
+def test_reward_transform_auto_needs_negative_rewards_from_scratch(setting):
+    method = build(setting[1])
+    with pytest.raises(ValueError, match="option 'reward_transform' = 'auto' takes the log of negative rewards"):
+        method.target(torch.tensor([-1.0, 0.5], dtype=torch.float64))
 
 
 def test_zero_earlier_runs_change_nothing(setting):

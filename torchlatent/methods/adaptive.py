@@ -217,13 +217,18 @@ class AdaptiveMIGPLVM(Method):
         return torch.cat([Z, (residual @ self.directions) / self.scales], 1)
 
     def target(self, rewards: torch.Tensor) -> torch.Tensor:
-        """What the surrogate models: the rewards, or -log(-R) (``reward_transform="log"``)."""
-        if self.options["reward_transform"] == "none":
+        """What the surrogate models: the rewards, or -log(-R) (:meth:`reward_transform` ``"log"``)."""
+        if self.reward_transform() == "none":
             return rewards
         if (rewards >= 0).any():
-            raise ValueError("option 'reward_transform' = 'log' needs negative rewards (such as Eq. 18's "
-                             f"-distance^2), got {rewards.max().item()!r}; use reward_transform='none'")
+            raise ValueError(f"option 'reward_transform' = {self.options['reward_transform']!r} takes the log of "
+                             f"negative rewards (such as Eq. 18's -distance^2), got {rewards.max().item()!r}; "
+                             "use reward_transform='none'")
         return -torch.log(-rewards)
+
+    def reward_transform(self) -> str:
+        """The transform of the rewards the surrogate models: ``"none"`` or ``"log"``."""
+        return self.options["reward_transform"]
 
     def _observe_earlier(self, points: torch.Tensor) -> None:
         """The earlier runs' rollouts at their search points (M, Q + P) into the surrogate."""

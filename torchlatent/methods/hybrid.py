@@ -60,6 +60,13 @@ distance between the new context and the earlier ones: the contexts seen are one
 scale apart, so bowls 2-6 cm away are related, not independent; ``task`` keeps the task's
 ``context_scale`` (as ``mi-gplvm-adaptive``, whose fitted length stayed at the prior's mode).
 
+Rewards (``reward_transform``): ``auto`` (default) fits both arms' surrogates to -log(-R) in a
+run from scratch (as ``mi-gplvm-adaptive``: millimetres resolved next to decimetres) and to R
+itself when warm-started from other contexts. Eq. 18's R = -||p - c||^2 changes smoothly with
+the context c, so a GP over (point, context) carries the earlier bowls' rewards over to a new
+one; -log(-R) = -2 log ||p - c|| peaks sharply at each earlier bowl's own best motion, a shape
+that does not move with the context, so it carries over much less.
+
 Example:
     >>> method = HybridMIGPLVM(W, R, seed=0, n_seed=3, latent_dim=2)
     >>> [p] = method.ask()          # p.point: (Q,) latent point, or (D,) demo units (full arm)
@@ -88,6 +95,7 @@ from torchlatent.methods.warm_start import WarmStart
 DESIGNS = ("handover", "grow", "portfolio")
 CONTEXT_PRIORS = ("seen", "task")
 ALLOCATIONS = ("switch", "thompson")
+REWARD_TRANSFORMS = ("auto", "none", "log")
 ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
@@ -135,6 +143,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "grow_dims": Option(4, "a growth takes P to 2 P + grow_dims", low=1),
         "context_prior": Option("seen", "warm start: context scale from the contexts seen, or the task's",
                                 choices=CONTEXT_PRIORS),
+        "reward_transform": Option("auto", "the surrogates model -log(-R) from scratch and R when warm-started "
+                                           "(auto), or always R (none) or -log(-R) (log)", choices=REWARD_TRANSFORMS),
     }
 
     def __init__(self, weights, rewards, seed: int = 0, n_seed: int = 10, **options):
@@ -167,6 +177,14 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             earlier = WarmStart(earlier.weights, earlier.rewards, earlier.contexts, earlier.context, scale,
                                 earlier.first)
         super().warm_start(earlier)
+
+    def reward_transform(self) -> str:
+        """``"log"`` from scratch and ``"none"`` when warm-started from other contexts
+        (``reward_transform="auto"``), else the option's value."""
+        chosen = self.options["reward_transform"]
+        if chosen != "auto":
+            return chosen
+        return "log" if self.earlier is None else "none"
 
     # ------------------------------------------------------------------ growing subspace
     def _new_directions(self) -> None:
