@@ -26,7 +26,9 @@
 #               phase 0.60, 7 mm; T3 arc, 10 demos, demo seed 203, phase 0.65, 3 mm
 #   reach       target (0.47, 0.03, -0.042) (same demos)
 #   feeding     bowl [0.578, 0.022, 0.02] (beyond.yaml's tuning bowl)
-#   seeds 100-102 on all of them.
+#   new-bowl    the three earlier bowls of the `contextual` section, new bowls drawn with
+#               new_bowl_seed 7 (not 2026), seeds 100-105, warm-started only
+#   seeds 100-102 on all of them (100-105 where docs/methods.md says so).
 seed: 0
 budget: 90
 task:
