@@ -112,8 +112,8 @@ def _local_outcomes(config: dict, runs: list[tuple[str, dict]]):
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        if main_thread:  # None: the handler before was not installed from Python
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 def _interrupt(signum, frame):
