@@ -1,5 +1,6 @@
 """Sweeps on the local process pool and on Ray: progress, failures, resumption, the same rows."""
 
+import signal
 import sys
 
 import pytest
@@ -45,7 +46,9 @@ def test_a_failed_run_is_reported_and_the_others_finish(local_sweep):
 def test_a_sweep_run_again_skips_finished_runs_and_retries_failed_ones(local_sweep, capsys):
     out, _ = local_sweep
     (out / "mi-gplvm" / "seed1").unlink()
+    handler = signal.getsignal(signal.SIGTERM)
     assert main(["sweep", "experiments/configs/feeding.yaml", *TINY, f"output.dir={out}"]) == 0
+    assert signal.getsignal(signal.SIGTERM) is handler  # the sweep's own handler is gone again
     printed = capsys.readouterr().out
     assert "mi-gplvm seed 0: " in printed and "(finished before)" in printed
     assert "mi-gplvm seed 1: best" in printed and (out / "mi-gplvm" / "seed1" / "summary.json").exists()
@@ -79,7 +82,6 @@ def test_a_terminated_sweep_ends_its_workers_and_resumes(tmp_path):
     """SIGTERM to the sweep process alone: no worker goes on writing; running it again finishes."""
     import json
     import os
-    import signal
     import subprocess
     import time
 
