@@ -144,7 +144,11 @@ def test_near_runs_replace_the_seed_trials_and_a_resumed_run_continues_exactly(t
 
 def test_far_earlier_contexts_do_not_make_the_run_worse(tmp_path):
     """An earlier run 40 cm away (its own demos) has no say: the seed trials stay, the fitted
-    context kernel gives the far rows ~0 weight and the run ends as close as from scratch."""
+    context kernel gives the far rows ~0 weight and the run is not drawn toward the far target.
+
+    The ends of the warm and the scratch run are compared within 1 cm: a run that trusted the far
+    rows would end decimetres away, while two 10-execution runs on different surrogates part by
+    a few mm (4.3 mm on one seed on an AMD EPYC, 2 mm elsewhere)."""
     near, far = ContextReach(target=(0.5, 0.0, 0.0)), ContextReach(target=(0.9, 0.0, 0.0))
     optimize(far, far.demonstrations(14, n_steps=40, seed=5), budget=10, seed=5, directory=tmp_path / "far", **SMALL)
     demos = near.demonstrations(14, n_steps=40, seed=0)
@@ -155,7 +159,7 @@ def test_far_earlier_contexts_do_not_make_the_run_worse(tmp_path):
         relevance = float(torch.exp(-0.5 * ((0.4 / warm.surrogate.context_lengthscale()[0]) ** 2)))
         assert relevance < 1e-3
         best = lambda h: h.best().info["distance_m"]
-        assert best(warm) <= best(scratch) + 0.002, (best(warm), best(scratch))
+        assert best(warm) <= best(scratch) + 0.01, (best(warm), best(scratch))
 
 
 def test_contextual_optimizer_suggests_at_the_current_context_and_restores_exactly():
