@@ -58,7 +58,8 @@ def stored() -> dict:
 
 
 def test_every_built_in_method_has_stored_rows():
-    assert all(set(by_method) == set(METHODS) for by_method in stored().values()) and stored()
+    table = stored()
+    assert table and all(set(by_method) == set(METHODS) for by_method in table.values())
 
 
 @pytest.mark.parametrize("method", METHODS)
