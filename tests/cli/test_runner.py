@@ -135,6 +135,11 @@ def test_resume_with_other_config_is_refused(tmp_path):
     # the sweep section shapes no single run: a sweep resumed with other workers or seeds continues it
     other_sweep = tiny(tmp_path, "gplvm", **{"sweep.workers": 1, "sweep.seeds": "[0,7]"})
     assert run_experiment(other_sweep, resume=True, progress=False)["method"] == "gplvm"
+    # nor do the options of other methods (their defaults may change between versions)
+    other_method = tiny(tmp_path, "gplvm", **{"method.mi_gplvm.kappa": 3.0})
+    assert run_experiment(other_method, resume=True, progress=False)["method"] == "gplvm"
+    with pytest.raises(ConfigError, match="different config"):
+        run_experiment(tiny(tmp_path, "gplvm", **{"method.gplvm.kappa": 3.0}), resume=True, progress=False)
 
 
 def run_rows(path):

@@ -164,7 +164,12 @@ def _check_same_config(run: RunDirectory, config: dict) -> None:
         raise ConfigError(f"{run.config} is not a torchlatent config: the run directory is damaged")
 
     def without_dir(c: dict) -> str:  # serialised once: linear even for aliased YAML
-        c = {**c, "output": {**c["output"], "dir": None}, "sweep": None}  # a sweep's settings shape no run
+        # a sweep's settings and the options of the methods the run does not use shape no run
+        method = c.get("method")
+        if isinstance(method, dict):
+            own = config_section(str(method.get("name", "")))
+            method = {k: v for k, v in method.items() if k == own or not isinstance(v, dict)}
+        c = {**c, "output": {**c["output"], "dir": None}, "sweep": None, "method": method}
         return dump_config_text(c)
 
     saved = with_defaults(saved, {k: v for k, v in config.items() if k not in DEFAULTS})  # older versions' files
