@@ -1,7 +1,10 @@
 import pytest
 import torch
+from gpytorch.mlls import ExactMarginalLogLikelihood
 
+import torchlatent.bo.optimizer as optimizer_module
 from torchlatent import BayesianOptimizer
+from torchlatent.bo import ContextualOptimizer, optimizer_from_state_dict
 
 
 def quadratic_data(n=12, seed=0):
@@ -65,6 +68,35 @@ def test_bad_input():
         bo.observe(torch.zeros(2, 1), torch.tensor([0.0, float("nan")]))
     with pytest.raises(ValueError, match="at least 2 observations"):
         bo.suggest()
+
+
+def _log_likelihood(model) -> float:
+    mll = ExactMarginalLogLikelihood(model.likelihood, model)
+    mll.train()
+    with torch.no_grad():
+        return float(mll(model(*model.train_inputs), model.train_targets))
+
+
+def test_fit_maxiter_stops_the_fit_early_and_travels_with_the_state(monkeypatch):
+    X, R = quadratic_data(n=20)
+    box = torch.tensor([[-1.0, -1.0], [1.0, 1.0]], dtype=torch.float64)
+    capped, converged = BayesianOptimizer(box, fit_maxiter=2), BayesianOptimizer(box)
+    for bo in (capped, converged):
+        bo.observe(X, R)
+    assert _log_likelihood(capped.fit()) < _log_likelihood(converged.fit()) - 1e-3
+    restored = BayesianOptimizer.from_state_dict(capped.state_dict())
+    assert restored.fit_maxiter == 2 and torch.equal(restored.suggest(), capped.suggest())
+    contextual = ContextualOptimizer(box, context=[0.5], context_scale=0.2, fit_maxiter=3)
+    assert optimizer_from_state_dict(contextual.state_dict()).fit_maxiter == 3
+    seen = []
+    monkeypatch.setattr(optimizer_module, "fit_gpytorch_mll", lambda mll, **kwargs: seen.append(kwargs))
+    for bo in (BayesianOptimizer(box, fit_maxiter=5), BayesianOptimizer(box)):
+        bo.observe(X, R)
+        bo.fit()
+    assert seen == [{"optimizer_kwargs": {"options": {"maxiter": 5}}}, {}]
+    for bad in (0, -1, 2.5):
+        with pytest.raises(ValueError, match="fit_maxiter"):
+            BayesianOptimizer(box, fit_maxiter=bad)
 
 
 @pytest.mark.parametrize("surrogate, acquisition", [("saas-map", "logei"), ("gp", "logei")])

@@ -260,7 +260,7 @@ def test_options_are_checked():
     for options, name in [({"design": "bandit"}, "design"), ({"allocation": "ucb"}, "allocation"),
                           ({"full_refit_every": 0}, "full_refit_every"), ({"stall": 0}, "stall"),
                           ({"full_margin": -0.1}, "full_margin"), ({"full_expand": -1.0}, "full_expand"),
-                          ({"full_prior": -1}, "full_prior"),
+                          ({"full_prior": -1}, "full_prior"), ({"full_fit_maxiter": -1}, "full_fit_maxiter"),
                           ({"full_length_init": 2.0}, "full_length_init"),
                           ({"full_failure_tolerance": 0}, "full_failure_tolerance"), ({"grow_dims": 0}, "grow_dims"),
                           ({"context_prior": "fixed"}, "context_prior"), ({"stall": 2.5}, "stall"),
@@ -268,6 +268,17 @@ def test_options_are_checked():
                           ({"design": "grow", "explore": "residual"}, "explore"), ({"rank_k": 0.0}, "rank_k")]:
         with pytest.raises(ValueError, match=name):
             make_method("mi-gplvm-hybrid", W, R, n_seed=4, latent_dim=2, **options)
+
+
+@pytest.mark.parametrize("maxiter, expected", [(0, None), (7, 7)])
+def test_full_fit_maxiter_reaches_the_full_arm_from_scratch_and_warm_started(setting, maxiter, expected):
+    task, data = setting
+    for earlier in (None, _earlier(data, task)):
+        method = build(data, design="handover", stall=1, full_fit_maxiter=maxiter)
+        if earlier is not None:
+            method.warm_start(earlier)
+        drive(method, task, data, 10)
+        assert method.stage == "full" and method.full.fit_maxiter == expected
 
 
 def test_seen_context_scale_puts_the_prior_mode_at_the_farthest_context():

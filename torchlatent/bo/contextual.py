@@ -40,7 +40,7 @@ class ContextualOptimizer(BayesianOptimizer):
     Args:
         bounds: (2, Q) box of the points.
         context: (C,) the current context c_t; context_scale: (C,) or a number.
-        kappa, num_restarts, raw_samples, seed: as :class:`BayesianOptimizer` (UCB only).
+        kappa, num_restarts, raw_samples, seed, fit_maxiter: as :class:`BayesianOptimizer` (UCB only).
 
     Example:
         >>> bo = ContextualOptimizer(gplvm.bounds, context=bowl, context_scale=0.05)
@@ -50,8 +50,9 @@ class ContextualOptimizer(BayesianOptimizer):
     """
 
     def __init__(self, bounds, context, context_scale=1.0, kappa: float = 1.0, num_restarts: int = 8,
-                 raw_samples: int = 256, seed: int = 0):
-        super().__init__(bounds, kappa=kappa, num_restarts=num_restarts, raw_samples=raw_samples, seed=seed)
+                 raw_samples: int = 256, seed: int = 0, fit_maxiter: int | None = None):
+        super().__init__(bounds, kappa=kappa, num_restarts=num_restarts, raw_samples=raw_samples, seed=seed,
+                         fit_maxiter=fit_maxiter)
         self.context = as_tensor(context, "context", ndim=1)
         scale = as_tensor(context_scale, "context_scale", ndim=(0, 1)).expand(self.context.shape[0]).clone()
         if not (scale > 0).all():
@@ -91,7 +92,7 @@ class ContextualOptimizer(BayesianOptimizer):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*not standardized.*")
             warnings.filterwarnings("ignore", message=".*not contained to the unit cube.*")
-            fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
+            fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model), **self.fit_kwargs())
         self.model = model
         return model
 
@@ -150,7 +151,8 @@ class ContextualOptimizer(BayesianOptimizer):
     def from_state_dict(cls, state: dict) -> "ContextualOptimizer":
         """The optimiser saved by :meth:`state_dict` (the GP is refitted on first use)."""
         bo = cls(state["bounds"], state["context"], state["context_scale"], kappa=state["kappa"],
-                 num_restarts=state["num_restarts"], raw_samples=state["raw_samples"], seed=state["seed"])
+                 num_restarts=state["num_restarts"], raw_samples=state["raw_samples"], seed=state["seed"],
+                 fit_maxiter=state.get("fit_maxiter"))
         bo.bounds = state["bounds"]
         if state["train_X"].shape[0]:
             bo.observe(state["train_X"], state["train_R"], state["train_C"])

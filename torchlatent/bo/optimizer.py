@@ -17,7 +17,10 @@ penalty outside it), so that a batch spreads over the points worth trying.
 Hyperparameters: with ``refit_every=1`` (default) every fit starts from BoTorch's defaults;
 with ``refit_every=k`` only every k-th observation count does, and the fits in between start
 L-BFGS from the previous fit's hyperparameters (warm start: several times cheaper at hundreds
-of observations, but it may settle on another optimum, BENCHMARKS.md).
+of observations, but it may settle on another optimum, BENCHMARKS.md). ``fit_maxiter=k`` stops
+each fit's L-BFGS-B after k iterations (default: at convergence): in many dimensions the
+marginal likelihood flattens out and a fit to convergence may take thousands of evaluations for
+a last few thousandths of its value (BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -60,6 +63,7 @@ class BayesianOptimizer:
             MAP fit of the sparse axis-aligned subspace prior, for many input dimensions).
         refit_every: fit the hyperparameters from the defaults once at least this many
             observations came since the last such fit, warm-started in between (``"gp"`` only).
+        fit_maxiter: L-BFGS-B iterations of a hyperparameter fit at most (None: to convergence).
         batch: ``"greedy"`` (sequential qUCB / qLogEI) or ``"pure-exploration"`` (GP-UCB-PE,
             ``acquisition="ucb"`` only): how q > 1 points, or points beside pending ones, are chosen.
 
@@ -71,7 +75,7 @@ class BayesianOptimizer:
 
     def __init__(self, bounds, kappa: float = 1.0, num_restarts: int = 8, raw_samples: int = 256, seed: int = 0,
                  acquisition: str = "ucb", surrogate: str = "gp", refit_every: int = 1,
-                 batch: str = "greedy"):
+                 batch: str = "greedy", fit_maxiter: int | None = None):
         bounds = bounds if torch.is_tensor(bounds) else getattr(bounds, "bounds", bounds)
         bounds = as_tensor(bounds, "bounds", ndim=2)
         if bounds.shape[0] != 2 or not (bounds[1] >= bounds[0]).all():
@@ -92,6 +96,7 @@ class BayesianOptimizer:
         if self.refit_every > 1 and self.surrogate != "gp":
             raise ValueError(f"refit_every > 1 needs surrogate='gp', got surrogate={self.surrogate!r}")
         self.batch = check_choice(batch, "batch", BATCHES)
+        self.fit_maxiter = None if fit_maxiter is None else check_positive_int(fit_maxiter, "fit_maxiter")
         if self.batch == "pure-exploration" and self.acquisition != "ucb":
             raise ValueError(f"batch='pure-exploration' needs acquisition='ucb', got {self.acquisition!r}")
         q = self.bounds.shape[1]
@@ -152,13 +157,17 @@ class BayesianOptimizer:
                         for name, parameter in model.named_parameters():
                             parameter.copy_(self.hyperparameters[name])
                 if not (warm and n == self.n_fitted):
-                    fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
+                    fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model), **self.fit_kwargs())
                 if not warm:
                     self.n_full_fit = n
                 self.hyperparameters = {k: v.detach().clone() for k, v in model.named_parameters()}
                 self.n_fitted = n
         self.model = model
         return model
+
+    def fit_kwargs(self) -> dict:
+        """Keyword arguments of ``fit_gpytorch_mll`` that carry ``fit_maxiter``."""
+        return {} if self.fit_maxiter is None else {"optimizer_kwargs": {"options": {"maxiter": self.fit_maxiter}}}
 
     def suggest(self, q: int = 1, pending=None, bounds=None) -> torch.Tensor:
         """argmax of the acquisition over the box (Eq. 13), or over the sub-box ``bounds``.
@@ -239,6 +248,7 @@ class BayesianOptimizer:
         return {"bounds": self.bounds, "kappa": self.kappa, "num_restarts": self.num_restarts,
                 "raw_samples": self.raw_samples, "seed": self.seed, "acquisition": self.acquisition,
                 "surrogate": self.surrogate, "refit_every": self.refit_every, "batch": self.batch,
+                "fit_maxiter": self.fit_maxiter,
                 "train_X": self.train_X, "train_R": self.train_R, "hyperparameters": dict(self.hyperparameters),
                 "n_fitted": self.n_fitted, "n_full_fit": self.n_full_fit}
 
@@ -250,7 +260,7 @@ class BayesianOptimizer:
         bo = cls(state["bounds"], kappa=state["kappa"], num_restarts=state["num_restarts"],
                  raw_samples=state["raw_samples"], seed=state["seed"], acquisition=state["acquisition"],
                  surrogate=state["surrogate"], refit_every=state.get("refit_every", 1),
-                 batch=state.get("batch", "greedy"))
+                 batch=state.get("batch", "greedy"), fit_maxiter=state.get("fit_maxiter"))
         bo.bounds = state["bounds"]
         if state["train_X"].shape[0]:
             bo.observe(state["train_X"], state["train_R"])

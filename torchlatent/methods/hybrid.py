@@ -118,7 +118,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     (``portfolio`` | ``handover`` | ``grow``), ``allocation`` (``thompson`` | ``switch``, portfolio),
     ``stall`` (failed search batches in a row that make a hand-over, a growth or a switch),
     ``full_margin``, ``full_expand``, ``full_length_init``, ``full_failure_tolerance``,
-    ``full_refit_every`` (the full arm), ``full_prior`` (thompson: the full arm's prior failures),
+    ``full_refit_every``, ``full_fit_maxiter`` (the full arm), ``full_prior`` (thompson: the full arm's prior failures),
     ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior`` (``seen`` | ``task``, warm start).
     """
 
@@ -136,6 +136,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_failure_tolerance": Option(4, "failures before the full-space trust region halves", low=1),
         "full_refit_every": Option(1, "full-space surrogate hyperparameters fitted afresh every k observations "
                                       "(warm-started fits in between)", low=1),
+        "full_fit_maxiter": Option(0, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
+                                      "convergence)", low=0),
         "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
                                          "win-stay lose-shift after `stall` failures", choices=ALLOCATIONS),
         "full_prior": Option(0, "thompson: failures the full arm's Beta prior starts with (0: Beta(1, 1), even "
@@ -234,11 +236,11 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         o = self.options
         if self.earlier is None:
             self.full = BayesianOptimizer(domain, kappa=o["kappa"], seed=self.seed, num_restarts=4, raw_samples=512,
-                                          refit_every=o["full_refit_every"])
+                                          refit_every=o["full_refit_every"], fit_maxiter=o["full_fit_maxiter"] or None)
         else:
             e = self.earlier
             self.full = ContextualOptimizer(domain, e.context, e.context_scale, kappa=o["kappa"], seed=self.seed,
-                                            num_restarts=4, raw_samples=512)
+                                            num_restarts=4, raw_samples=512, fit_maxiter=o["full_fit_maxiter"] or None)
             self.full.observe(self.full_points(e.weights), self.target(e.rewards), e.contexts)
         if own.shape[0]:
             self.full.observe(own, self.target(self.obs_R))
