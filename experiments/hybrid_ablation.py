@@ -49,7 +49,7 @@ VARIANTS = {
     "portfolio-m0-ts-p3": {**THOMPSON, "full_prior": 3},  # the latent arm first: full arm's prior Beta(1, 4)
     "portfolio-m0-ts-floor1": {**THOMPSON, "mi_floor": 1.0},  # the latent arm's GPLVM unweighted (MI floored at 1)
     "portfolio-m0-ts-L0.8": {**THOMPSON, "full_length_init": 0.8},  # the full arm's first trust region twice as wide
-    "portfolio-m0-ts-fit100": {**THOMPSON, "full_fit_maxiter": 100},  # the full arm's GP fits stopped at 100 L-BFGS-B iterations
+    "portfolio-m0-ts-fit100": {**THOMPSON, "full_fit_maxiter": 100},  # full-arm GP fits stop at 100 L-BFGS-B iterations
     "portfolio-m0-ts-fit200": {**THOMPSON, "full_fit_maxiter": 200},
 }
 PEERS = ("bo-full", "mi-gplvm-adaptive", "reps", "turbo-full", "cmaes")  # run with their defaults as references
