@@ -136,8 +136,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_failure_tolerance": Option(4, "failures before the full-space trust region halves", low=1),
         "full_refit_every": Option(1, "full-space surrogate hyperparameters fitted afresh every k observations "
                                       "(warm-started fits in between)", low=1),
-        "full_fit_maxiter": Option(0, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
-                                      "convergence)", low=0),
+        "full_fit_maxiter": Option(100, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
+                                        "convergence)", low=0),
         "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
                                          "win-stay lose-shift after `stall` failures", choices=ALLOCATIONS),
         "full_prior": Option(0, "thompson: failures the full arm's Beta prior starts with (0: Beta(1, 1), even "
