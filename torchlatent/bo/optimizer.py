@@ -19,8 +19,8 @@ with ``refit_every=k`` only every k-th observation count does, and the fits in b
 L-BFGS from the previous fit's hyperparameters (warm start: several times cheaper at hundreds
 of observations, but it may settle on another optimum, BENCHMARKS.md). ``fit_maxiter=k`` stops
 each fit's L-BFGS-B after k iterations (default: at convergence): in many dimensions the
-marginal likelihood flattens out and a fit to convergence may take thousands of evaluations for
-a last few thousandths of its value (BENCHMARKS.md).
+marginal likelihood is flat near its optimum and a fit to convergence may take thousands of
+evaluations (BENCHMARKS.md).
 """
 
 from __future__ import annotations
