@@ -34,6 +34,7 @@ def test_registered_with_the_adaptive_options_and_its_own():
     assert cls is HybridMIGPLVM and set(registry()["mi-gplvm-adaptive"].OPTIONS) < set(cls.OPTIONS)
     assert cls.defaults()["design"] == "portfolio" and cls.defaults()["allocation"] == "thompson"
     assert cls.defaults()["reward_transform"] == "auto" and cls.defaults()["full_fit_maxiter"] == 100
+    assert cls.defaults()["full_prior"] == 0 and cls.defaults()["warm_full_prior"] == 10
     assert cls.supports_warm_start
 
 
@@ -241,18 +242,34 @@ def test_full_proposals_leave_the_demo_box_only_with_full_expand(setting):
     assert outside[0.0] == (0, 0) and outside[1.0][0] >= 1 and outside[1.0][1] >= 1
 
 
+def _arms_after_failures(method, task, data, n=6) -> list[str]:
+    drive(method, task, data, 4)
+    arms = []
+    for _ in range(n):
+        [p] = method.ask()
+        arms.append(method.stage)
+        method.tell([p], [-10.0])
+    return arms
+
+
 def test_full_prior_lets_the_latent_arm_propose_first(setting):
     task, data = setting
-    arms = {}
-    for prior in (0, 1000):
-        method = build(data, seed=2, design="portfolio", allocation="thompson", full_prior=prior)
-        drive(method, task, data, 4)
-        arms[prior] = []
-        for _ in range(6):
-            [p] = method.ask()
-            arms[prior].append(method.stage)
-            method.tell([p], [-10.0])
+    arms = {prior: _arms_after_failures(build(data, seed=2, design="portfolio", allocation="thompson",
+                                              full_prior=prior), task, data) for prior in (0, 1000)}
     assert "full" in arms[0] and arms[1000] == ["latent"] * 6
+
+
+@pytest.mark.parametrize("warm", [False, True])
+def test_warm_full_prior_replaces_full_prior_only_when_warm_started(setting, warm):
+    task, data = setting
+    arms = {}
+    for full_prior, warm_full_prior in ((0, 1000), (1000, 0)):
+        method = build(data, seed=2, full_prior=full_prior, warm_full_prior=warm_full_prior)
+        if warm:
+            method.warm_start(_earlier(data, task))
+        arms[full_prior] = _arms_after_failures(method, task, data)
+    never, even = (0, 1000) if warm else (1000, 0)  # keyed by full_prior
+    assert arms[never] == ["latent"] * 6 and "full" in arms[even]
 
 
 def test_options_are_checked():
@@ -261,6 +278,7 @@ def test_options_are_checked():
                           ({"full_refit_every": 0}, "full_refit_every"), ({"stall": 0}, "stall"),
                           ({"full_margin": -0.1}, "full_margin"), ({"full_expand": -1.0}, "full_expand"),
                           ({"full_prior": -1}, "full_prior"), ({"full_fit_maxiter": -1}, "full_fit_maxiter"),
+                          ({"warm_full_prior": -1}, "warm_full_prior"),
                           ({"full_length_init": 2.0}, "full_length_init"),
                           ({"full_failure_tolerance": 0}, "full_failure_tolerance"), ({"grow_dims": 0}, "grow_dims"),
                           ({"context_prior": "fixed"}, "context_prior"), ({"stall": 2.5}, "stall"),

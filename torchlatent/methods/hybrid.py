@@ -35,6 +35,9 @@ Thompson, Biometrika 1933; Chapelle & Li, NeurIPS 2011), so the executions flow 
 improves the incumbent: the latent arm where the manifold holds the answer, the full arm where it
 does not. With ``full_prior`` = k > 0 the full arm's prior is Beta(1, 1 + k): the latent arm
 proposes first and the full arm is drawn more often only as the latent arm's failures accumulate.
+A warm-started run counts ``warm_full_prior`` (10) prior failures instead: the earlier contexts'
+rollouts are evidence that the demos' manifold holds good motions nearby, so the latent arm
+refines the carried-over incumbent and the full arm joins once the latent arm keeps failing.
 ``allocation: switch`` is win-stay, lose-shift (Robbins, Bull. AMS 1952): the arm keeps
 proposing until ``stall`` of its batches in a row fail, then the other arm takes over.
 
@@ -118,7 +121,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     (``portfolio`` | ``handover`` | ``grow``), ``allocation`` (``thompson`` | ``switch``, portfolio),
     ``stall`` (failed search batches in a row that make a hand-over, a growth or a switch),
     ``full_margin``, ``full_expand``, ``full_length_init``, ``full_failure_tolerance``,
-    ``full_refit_every``, ``full_fit_maxiter`` (the full arm), ``full_prior`` (thompson: the full arm's prior failures),
+    ``full_refit_every``, ``full_fit_maxiter`` (the full arm), ``full_prior``, ``warm_full_prior``
+    (thompson: the full arm's prior failures from scratch and when warm-started),
     ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior`` (``seen`` | ``task``, warm start).
     """
 
@@ -142,6 +146,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                                          "win-stay lose-shift after `stall` failures", choices=ALLOCATIONS),
         "full_prior": Option(0, "thompson: failures the full arm's Beta prior starts with (0: Beta(1, 1), even "
                                 "odds), so the latent arm proposes first", low=0),
+        "warm_full_prior": Option(10, "thompson: the full arm's prior failures in a warm-started run (instead "
+                                      "of full_prior)", low=0),
         "grow_dims": Option(4, "a growth takes P to 2 P + grow_dims", low=1),
         "context_prior": Option("seen", "warm start: context scale from the contexts seen, or the task's",
                                 choices=CONTEXT_PRIORS),
@@ -279,10 +285,10 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
 
     def _draw_arm(self) -> str:
         """Thompson sampling: the arm whose Beta(1 + successes, 1 + failures) draw is larger (the
-        full arm's failures counted from ``full_prior``)."""
+        full arm's failures counted from ``full_prior``, or ``warm_full_prior`` when warm-started)."""
         rng = np.random.default_rng([self.seed, self.n_proposed])
         successes, failures = self.arm_record.unbind(1)
-        prior = np.array([0, self.options["full_prior"]])
+        prior = np.array([0, self.options["warm_full_prior" if self.earlier is not None else "full_prior"]])
         draws = rng.beta(1 + successes.numpy(), 1 + failures.numpy() + prior)
         return ARMS[int(draws.argmax())]
 
