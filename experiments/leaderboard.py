@@ -94,7 +94,7 @@ def margin(kind: str, best: dict, second: dict) -> str:
     if kind == "new-bowl" and math.isinf(a) and math.isinf(b):
         a, b = best["warm_to_1cm"], second["warm_to_1cm"]
         return (f"{a:g} vs {b:g} warm-started executions to 1 cm ({b / a:.2f}x fewer; neither reaches 3 mm in "
-                "half of its warm-started runs)")
+                "more than half of its warm-started runs)")
     ratio = "" if math.isinf(a) else ("(runner-up never)" if math.isinf(b) else f"{b / a:.2f}x fewer")
     return f"{a:g} vs {b:g} executions to 3 mm {ratio}".strip()
 
