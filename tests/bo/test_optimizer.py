@@ -2,6 +2,7 @@ import pytest
 import torch
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
+import torchlatent.bo.contextual as contextual_module
 import torchlatent.bo.optimizer as optimizer_module
 from torchlatent import BayesianOptimizer
 from torchlatent.bo import ContextualOptimizer, optimizer_from_state_dict
@@ -89,14 +90,18 @@ def test_fit_maxiter_stops_the_fit_early_and_travels_with_the_state(monkeypatch)
     contextual = ContextualOptimizer(box, context=[0.5], context_scale=0.2, fit_maxiter=3)
     assert optimizer_from_state_dict(contextual.state_dict()).fit_maxiter == 3
     seen = []
-    monkeypatch.setattr(optimizer_module, "fit_gpytorch_mll", lambda mll, **kwargs: seen.append(kwargs))
-    for bo in (BayesianOptimizer(box, fit_maxiter=5), BayesianOptimizer(box)):
+    for module in (optimizer_module, contextual_module):
+        monkeypatch.setattr(module, "fit_gpytorch_mll", lambda mll, **kwargs: seen.append(kwargs))
+    for bo in (BayesianOptimizer(box, fit_maxiter=5), BayesianOptimizer(box),
+               ContextualOptimizer(box, context=[0.5], context_scale=0.2, fit_maxiter=6)):
         bo.observe(X, R)
         bo.fit()
-    assert seen == [{"optimizer_kwargs": {"options": {"maxiter": 5}}}, {}]
+    assert seen == [{"optimizer_kwargs": {"options": {"maxiter": k}}} if k else {} for k in (5, 0, 6)]
     for bad in (0, -1, 2.5):
         with pytest.raises(ValueError, match="fit_maxiter"):
             BayesianOptimizer(box, fit_maxiter=bad)
+    with pytest.raises(ValueError, match="fit_maxiter needs surrogate='gp'"):
+        BayesianOptimizer(box, fit_maxiter=5, surrogate="saas-map")
 
 
 @pytest.mark.parametrize("surrogate, acquisition", [("saas-map", "logei"), ("gp", "logei")])

@@ -8,6 +8,7 @@ import sys
 import time
 
 import pytest
+import yaml
 
 from torchlatent.cli import main
 from torchlatent.cli.config import ConfigError, load_config
@@ -138,8 +139,26 @@ def test_resume_with_other_config_is_refused(tmp_path):
     # nor do the options of other methods (their defaults may change between versions)
     other_method = tiny(tmp_path, "gplvm", **{"method.mi_gplvm.kappa": 3.0})
     assert run_experiment(other_method, resume=True, progress=False)["method"] == "gplvm"
-    with pytest.raises(ConfigError, match="different config"):
+    with pytest.raises(ConfigError, match=r"different config \(method.gplvm.kappa: 1.0 -> 3.0\)"):
         run_experiment(tiny(tmp_path, "gplvm", **{"method.gplvm.kappa": 3.0}), resume=True, progress=False)
+    with pytest.raises(ConfigError, match=r"method.n_seed: 3 -> 4"):  # the method's own keys still count
+        run_experiment(tiny(tmp_path, "gplvm", **{"method.n_seed": 4}), resume=True, progress=False)
+
+
+def test_a_run_stored_before_an_option_existed_resumes_only_as_it_began(tmp_path):
+    config = tiny(tmp_path, "mi-gplvm-hybrid", **{"method.mi_gplvm_hybrid.latent_dim": 2, "budget": 1})
+    run_experiment(config, progress=False)
+    stored = tmp_path / "mi-gplvm-hybrid" / "config.yaml"
+    text = yaml.safe_load(stored.read_text())
+    for key in ("full_fit_maxiter", "warm_full_prior"):  # as a version before these options wrote it
+        del text["method"]["mi_gplvm_hybrid"][key]
+    stored.write_text(yaml.safe_dump(text, sort_keys=False))
+    with pytest.raises(ConfigError, match=r"full_fit_maxiter: 0 -> 100"):
+        run_experiment(config, resume=True, progress=False)
+    old = tiny(tmp_path, "mi-gplvm-hybrid", **{"method.mi_gplvm_hybrid.latent_dim": 2, "budget": 1,
+                                               "method.mi_gplvm_hybrid.full_fit_maxiter": 0,
+                                               "method.mi_gplvm_hybrid.warm_full_prior": 0})
+    assert run_experiment(old, resume=True, progress=False)["method"] == "mi-gplvm-hybrid"
 
 
 def run_rows(path):

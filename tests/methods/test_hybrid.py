@@ -299,6 +299,14 @@ def test_full_fit_maxiter_reaches_the_full_arm_from_scratch_and_warm_started(set
         assert method.stage == "full" and method.full.fit_maxiter == expected
 
 
+def test_options_stored_before_they_existed_take_the_values_the_run_began_with():
+    cls = registry()["mi-gplvm-hybrid"]
+    old = {k: v for k, v in cls.defaults().items() if k not in ("full_fit_maxiter", "warm_full_prior")}
+    assert cls.stored_options({**old, "full_prior": 3}) == {**old, "full_prior": 3, "full_fit_maxiter": 0,
+                                                            "warm_full_prior": 3}
+    assert cls.stored_options(cls.defaults()) == cls.defaults()
+
+
 def test_seen_context_scale_puts_the_prior_mode_at_the_farthest_context():
     contexts = torch.tensor([[0.55, 0.085, 0.02], [0.52, 0.033, 0.02]], dtype=torch.float64)
     new = torch.tensor([0.57, 0.06, 0.02], dtype=torch.float64)

@@ -1,6 +1,7 @@
 """Study: the user's code drives (Python API and CLI), on disk, locked, crash-safe."""
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -252,3 +253,14 @@ def test_n_trials_search_budget_and_the_old_budget_keyword(tmp_path, reach):
 
     summary = study_summary(counted[1])
     assert (summary["n_trials"], summary["search_budget"], summary["budget"]) == (8, 5, 8)
+
+
+def test_a_study_stored_before_an_option_existed_reloads_as_it_began(tmp_path, reach):
+    new_study(tmp_path / "s", reach, method="mi-gplvm-hybrid", latent_dim=2, full_prior=3)
+    spec_path = tmp_path / "s" / "study.json"
+    spec = json.loads(spec_path.read_text())
+    for key in ("full_fit_maxiter", "warm_full_prior"):  # as a version before these options wrote it
+        del spec["options"][key]
+    spec_path.write_text(json.dumps(spec))
+    options = Study.load(tmp_path / "s").method.options
+    assert options["full_fit_maxiter"] == 0 and options["warm_full_prior"] == 3

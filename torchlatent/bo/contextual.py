@@ -92,7 +92,7 @@ class ContextualOptimizer(BayesianOptimizer):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*not standardized.*")
             warnings.filterwarnings("ignore", message=".*not contained to the unit cube.*")
-            fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model), **self.fit_kwargs())
+            fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model), **self._fit_kwargs())
         self.model = model
         return model
 

@@ -63,9 +63,10 @@ class BayesianOptimizer:
             MAP fit of the sparse axis-aligned subspace prior, for many input dimensions).
         refit_every: fit the hyperparameters from the defaults once at least this many
             observations came since the last such fit, warm-started in between (``"gp"`` only).
-        fit_maxiter: L-BFGS-B iterations of a hyperparameter fit at most (None: to convergence).
         batch: ``"greedy"`` (sequential qUCB / qLogEI) or ``"pure-exploration"`` (GP-UCB-PE,
             ``acquisition="ucb"`` only): how q > 1 points, or points beside pending ones, are chosen.
+        fit_maxiter: L-BFGS-B iterations of a hyperparameter fit at most (None: to convergence;
+            ``"gp"`` only).
 
     Example:
         >>> bo = BayesianOptimizer(gplvm.bounds, kappa=1.0)
@@ -97,6 +98,8 @@ class BayesianOptimizer:
             raise ValueError(f"refit_every > 1 needs surrogate='gp', got surrogate={self.surrogate!r}")
         self.batch = check_choice(batch, "batch", BATCHES)
         self.fit_maxiter = None if fit_maxiter is None else check_positive_int(fit_maxiter, "fit_maxiter")
+        if self.fit_maxiter is not None and self.surrogate != "gp":
+            raise ValueError(f"fit_maxiter needs surrogate='gp', got surrogate={self.surrogate!r}")
         if self.batch == "pure-exploration" and self.acquisition != "ucb":
             raise ValueError(f"batch='pure-exploration' needs acquisition='ucb', got {self.acquisition!r}")
         q = self.bounds.shape[1]
@@ -157,7 +160,7 @@ class BayesianOptimizer:
                         for name, parameter in model.named_parameters():
                             parameter.copy_(self.hyperparameters[name])
                 if not (warm and n == self.n_fitted):
-                    fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model), **self.fit_kwargs())
+                    fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model), **self._fit_kwargs())
                 if not warm:
                     self.n_full_fit = n
                 self.hyperparameters = {k: v.detach().clone() for k, v in model.named_parameters()}
@@ -165,7 +168,7 @@ class BayesianOptimizer:
         self.model = model
         return model
 
-    def fit_kwargs(self) -> dict:
+    def _fit_kwargs(self) -> dict:
         """Keyword arguments of ``fit_gpytorch_mll`` that carry ``fit_maxiter``."""
         return {} if self.fit_maxiter is None else {"optimizer_kwargs": {"options": {"maxiter": self.fit_maxiter}}}
 

@@ -104,7 +104,12 @@ def with_defaults(config: dict, sections: dict | None = None) -> dict:
         return value
 
     tree = schema(sections)
-    return merge(tree, {k: v for k, v in config.items() if k not in RETIRED_SECTIONS or k in tree})
+    config = {k: v for k, v in config.items() if k not in RETIRED_SECTIONS or k in tree}
+    if isinstance(config.get("method"), dict):  # options added since take the values the run began with
+        config["method"] = {**config["method"], **{
+            config_section(name): cls.stored_options(config["method"][config_section(name)])
+            for name, cls in registry().items() if isinstance(config["method"].get(config_section(name)), dict)}}
+    return merge(tree, config)
 
 
 class ConfigError(ValueError):

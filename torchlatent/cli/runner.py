@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import reprlib
 from pathlib import Path
 
 import numpy as np
@@ -163,21 +164,35 @@ def _check_same_config(run: RunDirectory, config: dict) -> None:
     if not isinstance(saved, dict) or not isinstance(saved.get("output"), dict):
         raise ConfigError(f"{run.config} is not a torchlatent config: the run directory is damaged")
 
-    def without_dir(c: dict) -> str:  # serialised once: linear even for aliased YAML
-        # a sweep's settings and the options of the methods the run does not use shape no run
-        method = c.get("method")
-        if isinstance(method, dict):
-            own = config_section(str(method.get("name", "")))
-            method = {k: v for k, v in method.items() if k == own or not isinstance(v, dict)}
-        c = {**c, "output": {**c["output"], "dir": None}, "sweep": None, "method": method}
-        return dump_config_text(c)
-
     saved = with_defaults(saved, {k: v for k, v in config.items() if k not in DEFAULTS})  # older versions' files
 
     if isinstance(saved.get("budget"), int) and config["budget"] > saved["budget"]:
         saved = {**saved, "budget": config["budget"]}  # a larger budget: the run continues
-    if without_dir(saved) != without_dir(config):
-        raise ConfigError(f"output.dir {run.path} holds a run with a different config; cannot resume it")
+    saved, config = _shaping(saved), _shaping(config)
+    if dump_config_text(saved) != dump_config_text(config):  # serialised: linear even for aliased YAML
+        keys = ", ".join(_differing_keys(saved, config)[:3])
+        raise ConfigError(f"output.dir {run.path} holds a run with a different config ({keys}); cannot resume it")
+
+
+def _shaping(config: dict) -> dict:
+    """The config without what shapes no run: its output dir, the sweep's settings and the
+    options of the registered methods other than the run's own."""
+    method = config.get("method")
+    if isinstance(method, dict):
+        others = {config_section(name) for name in registry()} - {config_section(str(method.get("name", "")))}
+        method = {k: v for k, v in method.items() if k not in others}
+    output = config["output"] if isinstance(config.get("output"), dict) else {}
+    return {**config, "output": {**output, "dir": None}, "sweep": None, "method": method}
+
+
+def _differing_keys(stored, now, prefix: str = "", depth: int = 3) -> list[str]:
+    """The dotted keys whose values differ, as ``key: stored -> now``, down to ``depth`` levels."""
+    if depth and isinstance(stored, dict) and isinstance(now, dict):
+        differing = [k for k in sorted(set(stored) | set(now), key=str)
+                     if dump_config_text(stored.get(k)) != dump_config_text(now.get(k))]
+        return [key for k in differing
+                for key in _differing_keys(stored.get(k), now.get(k), f"{prefix}{k}.", depth - 1)]
+    return [f"{prefix.rstrip('.')}: {reprlib.repr(stored)} -> {reprlib.repr(now)}"]
 
 
 def demo_rewards(run: RunDirectory, config: dict, task, demos: torch.Tensor) -> torch.Tensor:

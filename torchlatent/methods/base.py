@@ -93,6 +93,15 @@ class Method:
         return {key: option.default for key, option in cls.declared_options().items()}
 
     @classmethod
+    def stored_options(cls, options: dict) -> dict:
+        """A run's stored options (from an older version, which may lack options added since)
+        completed with each missing option's :attr:`Option.before`, so the run goes on as it began."""
+        missing = {key: option.before for key, option in cls.declared_options().items()
+                   if key not in options and option.before is not None}
+        return {**{key: before(options) if callable(before) else before for key, before in missing.items()},
+                **options}
+
+    @classmethod
     def check_options(cls, options: dict) -> dict:
         """The defaults updated by ``options``, each checked by its :class:`Option`; unknown keys raise."""
         declared = cls.declared_options()

@@ -141,13 +141,14 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_refit_every": Option(1, "full-space surrogate hyperparameters fitted afresh every k observations "
                                       "(warm-started fits in between)", low=1),
         "full_fit_maxiter": Option(100, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
-                                        "convergence)", low=0),
+                                        "convergence)", low=0, before=0),
         "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
                                          "win-stay lose-shift after `stall` failures", choices=ALLOCATIONS),
-        "full_prior": Option(0, "thompson: failures the full arm's Beta prior starts with (0: Beta(1, 1), even "
-                                "odds), so the latent arm proposes first", low=0),
-        "warm_full_prior": Option(10, "thompson: the full arm's prior failures in a warm-started run (instead "
-                                      "of full_prior)", low=0),
+        "full_prior": Option(0, "thompson: failures the full arm's Beta prior starts with from scratch (0: "
+                                "Beta(1, 1), even odds), so the latent arm proposes first", low=0),
+        "warm_full_prior": Option(10, "thompson: the full arm's prior failures in a run warm-started from "
+                                      "earlier rollouts (full_prior: from scratch)", low=0,
+                                  before=lambda stored: stored.get("full_prior", 0)),
         "grow_dims": Option(4, "a growth takes P to 2 P + grow_dims", low=1),
         "context_prior": Option("seen", "warm start: context scale from the contexts seen, or the task's",
                                 choices=CONTEXT_PRIORS),

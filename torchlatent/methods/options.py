@@ -26,6 +26,9 @@ class Option:
         help: one line for ``--help`` and the configuration reference.
         choices: the values allowed, or None for any value of the type.
         low, high: inclusive bounds of a number, or None; ``low_open`` makes ``low`` exclusive.
+        before: for an option added with a default that changes what a method does, the value
+            that reproduces a run stored before it existed (a callable: of that run's stored
+            options); None: the default does.
     """
 
     default: bool | int | float | str
@@ -34,6 +37,7 @@ class Option:
     low: float | None = None
     high: float | None = None
     low_open: bool = False
+    before: object = None
 
     def __post_init__(self):
         if not isinstance(self.default, (bool, int, float, str)):

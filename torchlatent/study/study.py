@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from torchlatent._checks import DTYPE, as_tensor, check_positive_int
-from torchlatent.methods import Method, Proposal, make_method, warm_start_method
+from torchlatent.methods import Method, Proposal, make_method, registry, warm_start_method
 from torchlatent.primitives.demos import DemoSet
 from torchlatent.study.earlier_runs import read_earlier_runs, resolve_runs
 from torchlatent.study.journal import (
@@ -332,8 +332,9 @@ class Study(StudyView):
 
     def _new_method(self) -> Method:
         spec = self.spec
+        options = registry()[spec["method"]].stored_options(spec["options"])
         return make_method(spec["method"], self.data.weights, self.sign * self.data.rewards, seed=spec["seed"],
-                           n_seed=spec["n_seed"], **spec["options"])
+                           n_seed=spec["n_seed"], **options)
 
     def _catch_up(self, repair: bool = False) -> None:
         """Bring the method and the trials in line with the storage (written by any process);
