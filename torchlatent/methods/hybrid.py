@@ -146,8 +146,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                                          "win-stay lose-shift after `stall` failures", choices=ALLOCATIONS),
         "full_prior": Option(0, "thompson: failures the full arm's Beta prior starts with from scratch (0: "
                                 "Beta(1, 1), even odds), so the latent arm proposes first", low=0),
-        "warm_log_floor": Option(0.0, "reward_transform auto, warm-started: the surrogates model -log(floor - R) "
-                                      "(0: R itself)", low=0.0),
         "warm_full_prior": Option(10, "thompson: the full arm's prior failures in a run warm-started from "
                                       "earlier rollouts (full_prior: from scratch)", low=0,
                                   before=lambda stored: stored.get("full_prior", 0)),
@@ -196,17 +194,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         if chosen != "auto":
             return chosen
         return "log" if self.earlier is None else "none"
-
-    def target(self, rewards: torch.Tensor) -> torch.Tensor:
-        """As :meth:`AdaptiveMIGPLVM.target`; warm-started with ``reward_transform="auto"`` and
-        ``warm_log_floor`` f > 0: -log(f - R), R's scale below -f and its log above."""
-        floor = self.options["warm_log_floor"]
-        if not (floor > 0 and self.options["reward_transform"] == "auto" and self.earlier is not None):
-            return super().target(rewards)
-        if (rewards >= floor).any():
-            raise ValueError(f"option 'warm_log_floor' = {floor!r} needs rewards below it, "
-                             f"got {rewards.max().item()!r}")
-        return -torch.log(floor - rewards)
 
     # ------------------------------------------------------------------ growing subspace
     def _new_directions(self) -> None:
