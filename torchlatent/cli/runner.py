@@ -181,8 +181,7 @@ def _shaping(config: dict) -> dict:
     if isinstance(method, dict):
         others = {config_section(name) for name in registry()} - {config_section(str(method.get("name", "")))}
         method = {k: v for k, v in method.items() if k not in others}
-    output = config["output"] if isinstance(config.get("output"), dict) else {}
-    return {**config, "output": {**output, "dir": None}, "sweep": None, "method": method}
+    return {**config, "output": {**config["output"], "dir": None}, "sweep": None, "method": method}
 
 
 def _differing_keys(stored, now, prefix: str = "", depth: int = 3) -> list[str]:

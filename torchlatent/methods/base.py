@@ -96,10 +96,9 @@ class Method:
     def stored_options(cls, options: dict) -> dict:
         """A run's stored options (from an older version, which may lack options added since)
         completed with each missing option's :attr:`Option.before`, so the run goes on as it began."""
-        missing = {key: option.before for key, option in cls.declared_options().items()
-                   if key not in options and option.before is not None}
-        return {**{key: before(options) if callable(before) else before for key, before in missing.items()},
-                **options}
+        added = {key: option.before(options) if callable(option.before) else option.before
+                 for key, option in cls.declared_options().items() if key not in options and option.before is not None}
+        return {**added, **options}
 
     @classmethod
     def check_options(cls, options: dict) -> dict:

@@ -241,13 +241,13 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         domain = torch.stack([torch.minimum(domain[0], carried.min(0).values),
                               torch.maximum(domain[1], carried.max(0).values)])
         o = self.options
+        settings = {"kappa": o["kappa"], "seed": self.seed, "num_restarts": 4, "raw_samples": 512,
+                    "fit_maxiter": o["full_fit_maxiter"] or None}
         if self.earlier is None:
-            self.full = BayesianOptimizer(domain, kappa=o["kappa"], seed=self.seed, num_restarts=4, raw_samples=512,
-                                          refit_every=o["full_refit_every"], fit_maxiter=o["full_fit_maxiter"] or None)
+            self.full = BayesianOptimizer(domain, refit_every=o["full_refit_every"], **settings)
         else:
             e = self.earlier
-            self.full = ContextualOptimizer(domain, e.context, e.context_scale, kappa=o["kappa"], seed=self.seed,
-                                            num_restarts=4, raw_samples=512, fit_maxiter=o["full_fit_maxiter"] or None)
+            self.full = ContextualOptimizer(domain, e.context, e.context_scale, **settings)
             self.full.observe(self.full_points(e.weights), self.target(e.rewards), e.contexts)
         if own.shape[0]:
             self.full.observe(own, self.target(self.obs_R))
