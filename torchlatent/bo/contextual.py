@@ -23,6 +23,7 @@ from gpytorch.mlls import ExactMarginalLogLikelihood
 from gpytorch.priors import LogNormalPrior
 
 from torchlatent._checks import DTYPE, as_tensor, check_positive_int
+from torchlatent.bo.kernels import normalised_projection, subspace_kernel
 from torchlatent.bo.optimizer import BayesianOptimizer
 
 
@@ -40,7 +41,8 @@ class ContextualOptimizer(BayesianOptimizer):
     Args:
         bounds: (2, Q) box of the points.
         context: (C,) the current context c_t; context_scale: (C,) or a number.
-        kappa, num_restarts, raw_samples, seed, fit_maxiter: as :class:`BayesianOptimizer` (UCB only).
+        kappa, num_restarts, raw_samples, seed, fit_maxiter, subspace: as :class:`BayesianOptimizer`
+            (UCB only); with ``subspace`` k_x is the subspace kernel of the point.
 
     Example:
         >>> bo = ContextualOptimizer(gplvm.bounds, context=bowl, context_scale=0.05)
@@ -50,9 +52,9 @@ class ContextualOptimizer(BayesianOptimizer):
     """
 
     def __init__(self, bounds, context, context_scale=1.0, kappa: float = 1.0, num_restarts: int = 8,
-                 raw_samples: int = 256, seed: int = 0, fit_maxiter: int | None = None):
+                 raw_samples: int = 256, seed: int = 0, fit_maxiter: int | None = None, subspace=None):
         super().__init__(bounds, kappa=kappa, num_restarts=num_restarts, raw_samples=raw_samples, seed=seed,
-                         fit_maxiter=fit_maxiter)
+                         fit_maxiter=fit_maxiter, subspace=subspace)
         self.context = as_tensor(context, "context", ndim=1)
         scale = as_tensor(context_scale, "context_scale", ndim=(0, 1)).expand(self.context.shape[0]).clone()
         if not (scale > 0).all():
@@ -83,7 +85,10 @@ class ContextualOptimizer(BayesianOptimizer):
             raise ValueError(f"the surrogate needs at least 2 observations, got {self.train_X.shape[0]}")
         Q, C = self.bounds.shape[1], self.n_context
         box = torch.cat([self.bounds, torch.stack([self.context, self.context + self.context_scale])], 1)
-        k_x = get_covar_module_with_dim_scaled_prior(ard_num_dims=Q, active_dims=list(range(Q)))
+        if self.subspace is None:
+            k_x = get_covar_module_with_dim_scaled_prior(ard_num_dims=Q, active_dims=list(range(Q)))
+        else:
+            k_x = subspace_kernel(normalised_projection(self.subspace, self.bounds), active_dims=list(range(Q)))
         k_c = RBFKernel(ard_num_dims=C, active_dims=list(range(Q, Q + C)), lengthscale_prior=LogNormalPrior(0.0, 1.0),
                         lengthscale_constraint=GreaterThan(1e-3, transform=None, initial_value=1.0))
         model = SingleTaskGP(self._inputs(self.train_X, self.train_C), self.train_R.unsqueeze(-1),
@@ -99,7 +104,7 @@ class ContextualOptimizer(BayesianOptimizer):
     def context_lengthscale(self) -> torch.Tensor:
         """The fitted context lengthscales (C,), in context units."""
         model = self.model or self.fit()
-        return model.covar_module.kernels[1].lengthscale.detach().reshape(-1) * self.context_scale
+        return model.covar_module.kernels[-1].lengthscale.detach().reshape(-1) * self.context_scale
 
     def relevance(self) -> float:
         """max_i k_c(c_t, c_i) / k_c(c_t, c_t) over the observations: how much the best-related
@@ -152,7 +157,7 @@ class ContextualOptimizer(BayesianOptimizer):
         """The optimiser saved by :meth:`state_dict` (the GP is refitted on first use)."""
         bo = cls(state["bounds"], state["context"], state["context_scale"], kappa=state["kappa"],
                  num_restarts=state["num_restarts"], raw_samples=state["raw_samples"], seed=state["seed"],
-                 fit_maxiter=state.get("fit_maxiter"))
+                 fit_maxiter=state.get("fit_maxiter"), subspace=state.get("subspace"))
         bo.bounds = state["bounds"]
         if state["train_X"].shape[0]:
             bo.observe(state["train_X"], state["train_R"], state["train_C"])

@@ -20,7 +20,8 @@ L-BFGS from the previous fit's hyperparameters (warm start: several times cheape
 of observations, but it may settle on another optimum, BENCHMARKS.md). ``fit_maxiter=k`` stops
 each fit's L-BFGS-B after k iterations (default: at convergence): in many dimensions the
 marginal likelihood is flat near its optimum and a fit to convergence may take thousands of
-evaluations (BENCHMARKS.md).
+evaluations (BENCHMARKS.md). ``subspace`` (Q, k) adds a kernel term on the points' projections
+onto k directions to the SE-ARD kernel (:func:`torchlatent.bo.kernels.subspace_kernel`).
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from botorch.utils.transforms import t_batch_mode_transform
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
 from torchlatent._checks import DTYPE, as_tensor, check_choice, check_positive_int
+from torchlatent.bo.kernels import normalised_projection, subspace_kernel
 
 ACQUISITIONS = ("ucb", "logei")
 SURROGATES = ("gp", "saas-map")
@@ -67,6 +69,8 @@ class BayesianOptimizer:
             ``acquisition="ucb"`` only): how q > 1 points, or points beside pending ones, are chosen.
         fit_maxiter: L-BFGS-B iterations of a hyperparameter fit at most (None: to convergence;
             ``"gp"`` only).
+        subspace: (Q, k) directions in point coordinates whose projections get a kernel term of
+            their own beside the SE-ARD one (:mod:`torchlatent.bo.kernels`; ``"gp"`` only), or None.
 
     Example:
         >>> bo = BayesianOptimizer(gplvm.bounds, kappa=1.0)
@@ -76,7 +80,7 @@ class BayesianOptimizer:
 
     def __init__(self, bounds, kappa: float = 1.0, num_restarts: int = 8, raw_samples: int = 256, seed: int = 0,
                  acquisition: str = "ucb", surrogate: str = "gp", refit_every: int = 1,
-                 batch: str = "greedy", fit_maxiter: int | None = None):
+                 batch: str = "greedy", fit_maxiter: int | None = None, subspace=None):
         bounds = bounds if torch.is_tensor(bounds) else getattr(bounds, "bounds", bounds)
         bounds = as_tensor(bounds, "bounds", ndim=2)
         if bounds.shape[0] != 2 or not (bounds[1] >= bounds[0]).all():
@@ -100,9 +104,15 @@ class BayesianOptimizer:
         self.fit_maxiter = None if fit_maxiter is None else check_positive_int(fit_maxiter, "fit_maxiter")
         if self.fit_maxiter is not None and self.surrogate != "gp":
             raise ValueError(f"fit_maxiter needs surrogate='gp', got surrogate={self.surrogate!r}")
+        q = self.bounds.shape[1]
+        self.subspace = None if subspace is None else as_tensor(subspace, "subspace", ndim=2)
+        if self.subspace is not None:
+            if self.subspace.shape[0] != q or self.subspace.shape[1] < 1:
+                raise ValueError(f"subspace must be ({q}, k) with k >= 1, got shape {tuple(self.subspace.shape)}")
+            if self.surrogate != "gp":
+                raise ValueError(f"subspace needs surrogate='gp', got surrogate={self.surrogate!r}")
         if self.batch == "pure-exploration" and self.acquisition != "ucb":
             raise ValueError(f"batch='pure-exploration' needs acquisition='ucb', got {self.acquisition!r}")
-        q = self.bounds.shape[1]
         self.train_X = torch.empty(0, q, dtype=DTYPE)
         self.train_R = torch.empty(0, dtype=DTYPE)
         self.model: SingleTaskGP | None = None
@@ -153,6 +163,8 @@ class BayesianOptimizer:
             if self.surrogate == "saas-map":
                 model = get_fitted_map_saas_model(self.train_X, self.train_R.unsqueeze(-1), **transforms)
             else:
+                if self.subspace is not None:
+                    transforms["covar_module"] = subspace_kernel(normalised_projection(self.subspace, self.bounds))
                 model = SingleTaskGP(self.train_X, self.train_R.unsqueeze(-1), **transforms)
                 warm = bool(self.hyperparameters) and n - self.n_full_fit < self.refit_every
                 if warm:
@@ -251,7 +263,7 @@ class BayesianOptimizer:
         return {"bounds": self.bounds, "kappa": self.kappa, "num_restarts": self.num_restarts,
                 "raw_samples": self.raw_samples, "seed": self.seed, "acquisition": self.acquisition,
                 "surrogate": self.surrogate, "refit_every": self.refit_every, "batch": self.batch,
-                "fit_maxiter": self.fit_maxiter,
+                "fit_maxiter": self.fit_maxiter, "subspace": self.subspace,
                 "train_X": self.train_X, "train_R": self.train_R, "hyperparameters": dict(self.hyperparameters),
                 "n_fitted": self.n_fitted, "n_full_fit": self.n_full_fit}
 
@@ -263,7 +275,8 @@ class BayesianOptimizer:
         bo = cls(state["bounds"], kappa=state["kappa"], num_restarts=state["num_restarts"],
                  raw_samples=state["raw_samples"], seed=state["seed"], acquisition=state["acquisition"],
                  surrogate=state["surrogate"], refit_every=state.get("refit_every", 1),
-                 batch=state.get("batch", "greedy"), fit_maxiter=state.get("fit_maxiter"))
+                 batch=state.get("batch", "greedy"), fit_maxiter=state.get("fit_maxiter"),
+                 subspace=state.get("subspace"))
         bo.bounds = state["bounds"]
         if state["train_X"].shape[0]:
             bo.observe(state["train_X"], state["train_R"])

@@ -122,8 +122,9 @@ class TrustRegion:
 
 def lengthscales_of(model) -> torch.Tensor:
     """(d,) ARD lengthscales of a BoTorch/GPyTorch GP's kernel (inside a ScaleKernel or not; of a
-    product kernel, e.g. the contextual GP's k_x k_c, those of its first factor, the points')."""
+    product or sum of kernels, e.g. the contextual GP's k_x k_c or a subspace kernel's residual
+    term plus latent term, those of its first term, the points')."""
     kernel = model.covar_module
-    kernel = getattr(kernel, "base_kernel", kernel)
-    kernel = kernel.kernels[0] if hasattr(kernel, "kernels") else kernel
+    while not kernel.has_lengthscale:
+        kernel = kernel.kernels[0] if hasattr(kernel, "kernels") else kernel.base_kernel
     return kernel.lengthscale.detach().reshape(-1)

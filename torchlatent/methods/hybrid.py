@@ -99,6 +99,7 @@ DESIGNS = ("handover", "grow", "portfolio")
 CONTEXT_PRIORS = ("seen", "task")
 ALLOCATIONS = ("switch", "thompson")
 REWARD_TRANSFORMS = ("auto", "none", "log")
+FULL_KERNELS = ("ard", "subspace")
 ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
@@ -140,6 +141,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_failure_tolerance": Option(4, "failures before the full-space trust region halves", low=1),
         "full_refit_every": Option(1, "full-space surrogate hyperparameters fitted afresh every k observations "
                                       "(warm-started fits in between)", low=1),
+        "full_kernel": Option("ard", "full-space surrogate kernel: SE-ARD on the weights, or that plus a term on "
+                                     "their projections onto the demos' principal directions (subspace)",
+                              choices=FULL_KERNELS, before="ard"),
         "full_fit_maxiter": Option(100, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
                                         "convergence)", low=0, before=0),
         "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
@@ -231,6 +235,16 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         U = self.full_points(self.demo_weights)
         return torch.stack([U.min(0).values, U.max(0).values])
 
+    def _demo_subspace(self) -> torch.Tensor:
+        """(D, k) the demos' k = ``latent_dim`` principal directions in demo units, each divided by
+        the range of the demos' projections onto it (at most their rank)."""
+        U = self.full_points(self.demo_weights)
+        _, S, Vh = torch.linalg.svd(U - U.mean(0), full_matrices=False)
+        k = max(1, min(self.options["latent_dim"], int((S > 1e-9 * S.max().clamp_min(1e-300)).sum())))
+        V = Vh[:k].T
+        spread = (U @ V).max(0).values - (U @ V).min(0).values
+        return V / spread.clamp_min(1e-9)
+
     def _start_full(self) -> None:
         """The full-space surrogate with every observation so far, its domain and trust region."""
         low, high = self._demo_box()
@@ -242,7 +256,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                               torch.maximum(domain[1], carried.max(0).values)])
         o = self.options
         settings = {"kappa": o["kappa"], "seed": self.seed, "num_restarts": 4, "raw_samples": 512,
-                    "fit_maxiter": o["full_fit_maxiter"] or None}
+                    "fit_maxiter": o["full_fit_maxiter"] or None,
+                    "subspace": self._demo_subspace() if o["full_kernel"] == "subspace" else None}
         if self.earlier is None:
             self.full = BayesianOptimizer(domain, refit_every=o["full_refit_every"], **settings)
         else:
