@@ -278,7 +278,7 @@ def test_options_are_checked():
                           ({"full_refit_every": 0}, "full_refit_every"), ({"stall": 0}, "stall"),
                           ({"full_margin": -0.1}, "full_margin"), ({"full_expand": -1.0}, "full_expand"),
                           ({"full_prior": -1}, "full_prior"), ({"full_fit_maxiter": -1}, "full_fit_maxiter"),
-                          ({"warm_full_prior": -1}, "warm_full_prior"),
+                          ({"warm_full_prior": -1}, "warm_full_prior"), ({"full_kernel": "rq"}, "full_kernel"),
                           ({"full_length_init": 2.0}, "full_length_init"),
                           ({"full_failure_tolerance": 0}, "full_failure_tolerance"), ({"grow_dims": 0}, "grow_dims"),
                           ({"context_prior": "fixed"}, "context_prior"), ({"stall": 2.5}, "stall"),
@@ -299,11 +299,32 @@ def test_full_fit_maxiter_reaches_the_full_arm_from_scratch_and_warm_started(set
         assert method.stage == "full" and method.full.fit_maxiter == expected
 
 
+@pytest.mark.parametrize("kernel", ["ard", "subspace"])
+def test_full_kernel_subspace_gives_the_full_arm_the_demos_principal_directions(setting, kernel):
+    task, data = setting
+    for earlier in (None, _earlier(data, task)):
+        method = build(data, design="handover", stall=1, full_kernel=kernel)
+        if earlier is not None:
+            method.warm_start(earlier)
+        drive(method, task, data, 10)
+        assert method.stage == "full"
+        if kernel == "ard":
+            assert method.full.subspace is None
+            continue
+        V = method.full.subspace  # (D, latent_dim), principal directions over the demos' spread
+        U = method.full_points(data.weights)
+        _, _, Vh = torch.linalg.svd(U - U.mean(0), full_matrices=False)
+        spread = (U @ V).max(0).values - (U @ V).min(0).values
+        assert V.shape == (data.weights.shape[1], 2) and torch.allclose(spread, torch.ones(2, dtype=V.dtype))
+        assert torch.allclose((V / V.norm(dim=0)).T.abs(), Vh[:2].abs())
+
+
 def test_options_stored_before_they_existed_take_the_values_the_run_began_with():
     cls = registry()["mi-gplvm-hybrid"]
-    old = {k: v for k, v in cls.defaults().items() if k not in ("full_fit_maxiter", "warm_full_prior")}
+    new = ("full_fit_maxiter", "warm_full_prior", "full_kernel")
+    old = {k: v for k, v in cls.defaults().items() if k not in new}
     assert cls.stored_options({**old, "full_prior": 3}) == {**old, "full_prior": 3, "full_fit_maxiter": 0,
-                                                            "warm_full_prior": 3}
+                                                            "warm_full_prior": 3, "full_kernel": "ard"}
     assert cls.stored_options(cls.defaults()) == cls.defaults()
 
 
