@@ -56,10 +56,8 @@ VARIANTS = {
     "portfolio-m0-ts-fit100-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_expand": 0.5},
     # the full arm's kernel: SE-ARD plus a term on the demos' principal directions
     "portfolio-m0-ts-fit100-sub": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace"},
-    "portfolio-m0-ts-fit100-active": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "active"},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",
                                         "full_expand": 0.5},
-    "portfolio-m0-ts-fit100-both": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "both"},
 }
 PEERS = ("bo-full", "mi-gplvm-adaptive", "reps", "turbo-full", "cmaes")  # run with their defaults as references
 

@@ -91,20 +91,3 @@ def test_subspace_travels_with_the_state_and_bad_ones_are_refused():
     with pytest.raises(ValueError, match="subspace needs surrogate='gp'"):
         BayesianOptimizer(box, subspace=v, surrogate="saas-map")
 
-
-def test_gradient_directions_find_the_direction_the_reward_changes_along():
-    X, R, v = _ridge_data(n=30, d=8)
-    box = torch.stack([torch.zeros(8), torch.ones(8)]).to(D)
-    bo = BayesianOptimizer(box, gradient_dims=2)
-    bo.observe(X, R)
-    bo.fit()
-    directions = bo.gradient_directions  # (8, 2), the first along the ridge
-    assert directions.shape == (8, 2) and torch.allclose(directions.T @ directions, torch.eye(2, dtype=D), atol=1e-9)
-    assert abs(float(directions[:, 0] @ v[:, 0])) > 0.95
-    restored = optimizer_from_state_dict(bo.state_dict())
-    assert torch.equal(restored.gradient_directions, directions) and torch.equal(restored.suggest(), bo.suggest())
-    for bad in (-1, 9, 1.5):
-        with pytest.raises(ValueError, match="gradient_dims"):
-            BayesianOptimizer(box, gradient_dims=bad)
-    with pytest.raises(ValueError, match="gradient_dims"):
-        ContextualOptimizer(box, [0.5], 0.2, gradient_dims=1)

@@ -52,10 +52,7 @@ class ContextualOptimizer(BayesianOptimizer):
     """
 
     def __init__(self, bounds, context, context_scale=1.0, kappa: float = 1.0, num_restarts: int = 8,
-                 raw_samples: int = 256, seed: int = 0, fit_maxiter: int | None = None, subspace=None,
-                 gradient_dims: int = 0):
-        if gradient_dims:
-            raise ValueError(f"gradient_dims is not available for the contextual optimiser, got {gradient_dims!r}")
+                 raw_samples: int = 256, seed: int = 0, fit_maxiter: int | None = None, subspace=None):
         super().__init__(bounds, kappa=kappa, num_restarts=num_restarts, raw_samples=raw_samples, seed=seed,
                          fit_maxiter=fit_maxiter, subspace=subspace)
         self.context = as_tensor(context, "context", ndim=1)

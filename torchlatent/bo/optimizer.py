@@ -21,11 +21,7 @@ of observations, but it may settle on another optimum, BENCHMARKS.md). ``fit_max
 each fit's L-BFGS-B after k iterations (default: at convergence): in many dimensions the
 marginal likelihood is flat near its optimum and a fit to convergence may take thousands of
 evaluations (BENCHMARKS.md). ``subspace`` (Q, k) adds a kernel term on the points' projections
-onto k directions to the SE-ARD kernel (:func:`torchlatent.bo.kernels.subspace_kernel`);
-``gradient_dims=m`` adds the m directions along which a first SE-ARD fit's posterior mean changes
-most, the leading eigenvectors of the mean gradients' second moment E[grad mu grad mu^T] over the
-observations (an active subspace: Constantine, Dow & Wang, SIAM J. Sci. Comput. 2014), found anew
-at every fit.
+onto k directions to the SE-ARD kernel (:func:`torchlatent.bo.kernels.subspace_kernel`).
 """
 
 from __future__ import annotations
@@ -75,8 +71,6 @@ class BayesianOptimizer:
             ``"gp"`` only).
         subspace: (Q, k) directions in point coordinates whose projections get a kernel term of
             their own beside the SE-ARD one (:mod:`torchlatent.bo.kernels`; ``"gp"`` only), or None.
-        gradient_dims: directions of the largest posterior-mean gradients of a first SE-ARD fit
-            that join ``subspace`` (0: none; ``"gp"`` only).
 
     Example:
         >>> bo = BayesianOptimizer(gplvm.bounds, kappa=1.0)
@@ -86,8 +80,7 @@ class BayesianOptimizer:
 
     def __init__(self, bounds, kappa: float = 1.0, num_restarts: int = 8, raw_samples: int = 256, seed: int = 0,
                  acquisition: str = "ucb", surrogate: str = "gp", refit_every: int = 1,
-                 batch: str = "greedy", fit_maxiter: int | None = None, subspace=None,
-                 gradient_dims: int = 0):
+                 batch: str = "greedy", fit_maxiter: int | None = None, subspace=None):
         bounds = bounds if torch.is_tensor(bounds) else getattr(bounds, "bounds", bounds)
         bounds = as_tensor(bounds, "bounds", ndim=2)
         if bounds.shape[0] != 2 or not (bounds[1] >= bounds[0]).all():
@@ -118,12 +111,6 @@ class BayesianOptimizer:
                 raise ValueError(f"subspace must be ({q}, k) with k >= 1, got shape {tuple(self.subspace.shape)}")
             if self.surrogate != "gp":
                 raise ValueError(f"subspace needs surrogate='gp', got surrogate={self.surrogate!r}")
-        self.gradient_dims = int(gradient_dims)
-        if not 0 <= self.gradient_dims <= q or gradient_dims != self.gradient_dims:
-            raise ValueError(f"gradient_dims must be an integer in [0, {q}], got {gradient_dims!r}")
-        if self.gradient_dims and self.surrogate != "gp":
-            raise ValueError(f"gradient_dims needs surrogate='gp', got surrogate={self.surrogate!r}")
-        self.gradient_directions: torch.Tensor | None = None  # (Q, m) in unit-cube coordinates, of the last fit
         if self.batch == "pure-exploration" and self.acquisition != "ucb":
             raise ValueError(f"batch='pure-exploration' needs acquisition='ucb', got {self.acquisition!r}")
         self.train_X = torch.empty(0, q, dtype=DTYPE)
@@ -166,7 +153,8 @@ class BayesianOptimizer:
         n = self.train_X.shape[0]
         if n < 2:
             raise ValueError(f"the surrogate needs at least 2 observations, got {n}")
-        transforms = self._transforms()
+        transforms = {"input_transform": Normalize(self.bounds.shape[1], bounds=self.bounds),
+                      "outcome_transform": Standardize(1)}
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*not standardized.*")
             warnings.filterwarnings("ignore", message=".*constant.*")
@@ -175,13 +163,10 @@ class BayesianOptimizer:
             if self.surrogate == "saas-map":
                 model = get_fitted_map_saas_model(self.train_X, self.train_R.unsqueeze(-1), **transforms)
             else:
-                warm = bool(self.hyperparameters) and n - self.n_full_fit < self.refit_every
-                if self.gradient_dims and not (warm and n == self.n_fitted):
-                    self.gradient_directions = self._gradient_directions()
-                projection = self._projection()
-                if projection is not None:
-                    transforms["covar_module"] = subspace_kernel(projection)
+                if self.subspace is not None:
+                    transforms["covar_module"] = subspace_kernel(normalised_projection(self.subspace, self.bounds))
                 model = SingleTaskGP(self.train_X, self.train_R.unsqueeze(-1), **transforms)
+                warm = bool(self.hyperparameters) and n - self.n_full_fit < self.refit_every
                 if warm:
                     with torch.no_grad():
                         for name, parameter in model.named_parameters():
@@ -194,28 +179,6 @@ class BayesianOptimizer:
                 self.n_fitted = n
         self.model = model
         return model
-
-    def _projection(self) -> torch.Tensor | None:
-        """(Q, k) projection of the subspace kernel term in unit-cube coordinates, or None."""
-        parts = [] if self.subspace is None else [normalised_projection(self.subspace, self.bounds)]
-        if self.gradient_dims:
-            parts.append(self.gradient_directions)
-        return torch.cat(parts, 1) if parts else None
-
-    def _transforms(self) -> dict:
-        return {"input_transform": Normalize(self.bounds.shape[1], bounds=self.bounds),
-                "outcome_transform": Standardize(1)}
-
-    def _gradient_directions(self) -> torch.Tensor:
-        """(Q, m) leading eigenvectors of mean_i grad mu(x_i) grad mu(x_i)^T, mu the posterior mean
-        of an SE-ARD fit, gradients in unit-cube coordinates."""
-        model = SingleTaskGP(self.train_X, self.train_R.unsqueeze(-1), **self._transforms())
-        fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model), **self._fit_kwargs())
-        X = self.train_X.clone().requires_grad_(True)
-        model.posterior(X).mean.sum().backward()
-        G = X.grad * (self.bounds[1] - self.bounds[0])
-        _, vectors = torch.linalg.eigh(G.T @ G / G.shape[0])
-        return vectors[:, -self.gradient_dims:].flip(1).detach()
 
     def _fit_kwargs(self) -> dict:
         """Keyword arguments of ``fit_gpytorch_mll`` that carry ``fit_maxiter``."""
@@ -300,8 +263,7 @@ class BayesianOptimizer:
         return {"bounds": self.bounds, "kappa": self.kappa, "num_restarts": self.num_restarts,
                 "raw_samples": self.raw_samples, "seed": self.seed, "acquisition": self.acquisition,
                 "surrogate": self.surrogate, "refit_every": self.refit_every, "batch": self.batch,
-                "fit_maxiter": self.fit_maxiter, "subspace": self.subspace, "gradient_dims": self.gradient_dims,
-                "gradient_directions": self.gradient_directions,
+                "fit_maxiter": self.fit_maxiter, "subspace": self.subspace,
                 "train_X": self.train_X, "train_R": self.train_R, "hyperparameters": dict(self.hyperparameters),
                 "n_fitted": self.n_fitted, "n_full_fit": self.n_full_fit}
 
@@ -314,13 +276,12 @@ class BayesianOptimizer:
                  raw_samples=state["raw_samples"], seed=state["seed"], acquisition=state["acquisition"],
                  surrogate=state["surrogate"], refit_every=state.get("refit_every", 1),
                  batch=state.get("batch", "greedy"), fit_maxiter=state.get("fit_maxiter"),
-                 subspace=state.get("subspace"), gradient_dims=state.get("gradient_dims", 0))
+                 subspace=state.get("subspace"))
         bo.bounds = state["bounds"]
         if state["train_X"].shape[0]:
             bo.observe(state["train_X"], state["train_R"])
         bo.hyperparameters = dict(state.get("hyperparameters", {}))
         bo.n_fitted, bo.n_full_fit = state.get("n_fitted", 0), state.get("n_full_fit", 0)
-        bo.gradient_directions = state.get("gradient_directions")
         return bo
 
     def predict(self, X) -> tuple[torch.Tensor, torch.Tensor]:

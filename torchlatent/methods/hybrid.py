@@ -99,7 +99,7 @@ DESIGNS = ("handover", "grow", "portfolio")
 CONTEXT_PRIORS = ("seen", "task")
 ALLOCATIONS = ("switch", "thompson")
 REWARD_TRANSFORMS = ("auto", "none", "log")
-FULL_KERNELS = ("ard", "subspace", "active", "both")
+FULL_KERNELS = ("ard", "subspace")
 ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
@@ -142,9 +142,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_refit_every": Option(1, "full-space surrogate hyperparameters fitted afresh every k observations "
                                       "(warm-started fits in between)", low=1),
         "full_kernel": Option("ard", "full-space surrogate kernel: SE-ARD on the weights, or that plus a term on "
-                                     "their projections onto latent_dim directions: the demos' principal ones "
-                                     "(subspace), those of the largest mean gradients of an SE-ARD fit (active), "
-                                     "or both",
+                                     "their projections onto the demos' latent_dim principal directions (subspace)",
                               choices=FULL_KERNELS, before="ard"),
         "full_fit_maxiter": Option(100, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
                                         "convergence)", low=0, before=0),
@@ -259,8 +257,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         o = self.options
         settings = {"kappa": o["kappa"], "seed": self.seed, "num_restarts": 4, "raw_samples": 512,
                     "fit_maxiter": o["full_fit_maxiter"] or None,
-                    "subspace": self._demo_subspace() if o["full_kernel"] in ("subspace", "both") else None,
-                    "gradient_dims": o["latent_dim"] if o["full_kernel"] in ("active", "both") else 0}
+                    "subspace": self._demo_subspace() if o["full_kernel"] == "subspace" else None}
         if self.earlier is None:
             self.full = BayesianOptimizer(domain, refit_every=o["full_refit_every"], **settings)
         else:
