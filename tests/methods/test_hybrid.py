@@ -34,6 +34,7 @@ def test_registered_with_the_adaptive_options_and_its_own():
     assert cls is HybridMIGPLVM and set(registry()["mi-gplvm-adaptive"].OPTIONS) < set(cls.OPTIONS)
     assert cls.defaults()["design"] == "portfolio" and cls.defaults()["allocation"] == "thompson"
     assert cls.defaults()["reward_transform"] == "auto" and cls.defaults()["full_fit_maxiter"] == 100
+    assert cls.defaults()["full_kernel"] == "ard"
     assert cls.defaults()["full_prior"] == 0 and cls.defaults()["warm_full_prior"] == 10
     assert cls.supports_warm_start
 

@@ -23,7 +23,9 @@ Two searches share every observation of the run:
   "Unbounded Bayesian optimization via regularization", AISTATS 2016; Ha et al., "Bayesian
   optimization with unknown search space", NeurIPS 2019), triggered only along the coordinates
   where the best motion so far presses against the box, so that a target beyond every demo
-  can be followed while the rest of the box stays as it was.
+  can be followed while the rest of the box stays as it was. With ``full_kernel="subspace"`` the
+  surrogate's kernel is SE-ARD plus a term on the weights' projections onto the demos'
+  ``latent_dim`` principal directions (:func:`torchlatent.bo.kernels.subspace_kernel`).
 
 A search batch *succeeds* when its best reward improves the run's best R* by more than
 1e-3 |R*| (the trust region's rule). Which arm proposes is the option ``design``:
@@ -122,7 +124,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     (``portfolio`` | ``handover`` | ``grow``), ``allocation`` (``thompson`` | ``switch``, portfolio),
     ``stall`` (failed search batches in a row that make a hand-over, a growth or a switch),
     ``full_margin``, ``full_expand``, ``full_length_init``, ``full_failure_tolerance``,
-    ``full_refit_every``, ``full_fit_maxiter`` (the full arm), ``full_prior``, ``warm_full_prior``
+    ``full_refit_every``, ``full_fit_maxiter``, ``full_kernel`` (the full arm), ``full_prior``, ``warm_full_prior``
     (thompson: the full arm's prior failures from scratch and when warm-started),
     ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior`` (``seen`` | ``task``, warm start).
     """
