@@ -15,11 +15,10 @@ from botorch.acquisition import UpperConfidenceBound, qUpperConfidenceBound
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
 from botorch.models.transforms import Normalize, Standardize
-from botorch.models.utils.gpytorch_modules import MIN_INFERRED_NOISE_LEVEL, get_covar_module_with_dim_scaled_prior
+from botorch.models.utils.gpytorch_modules import get_covar_module_with_dim_scaled_prior
 from botorch.optim import optimize_acqf
 from gpytorch.constraints import GreaterThan
 from gpytorch.kernels import RBFKernel
-from gpytorch.likelihoods import GaussianLikelihood
 from gpytorch.mlls import ExactMarginalLogLikelihood
 from gpytorch.priors import LogNormalPrior
 
@@ -28,24 +27,13 @@ from torchlatent.bo.kernels import normalised_projection, subspace_kernel
 from torchlatent.bo.optimizer import BayesianOptimizer
 
 
-def gaussian_likelihood(noise_floor: float) -> GaussianLikelihood:
-    """BoTorch's default likelihood (LogNormal(-4, 1) noise prior, started at its mode) with the
-    noise variance bounded below by ``noise_floor`` instead of 1e-4."""
-    prior = LogNormalPrior(loc=-4.0, scale=1.0)
-    return GaussianLikelihood(noise_prior=prior, noise_constraint=GreaterThan(
-        noise_floor, transform=None, initial_value=max(float(prior.mode), 2 * noise_floor)))
-
-
 class ContextualOptimizer(BayesianOptimizer):
     """CGP-UCB (Krause & Ong 2011): a GP over (point, context), UCB at the current context.
 
     The reward is modelled as f(x, c) ~ GP(0, k_x(x, x') k_c(c, c')) (their Sec. 4, product
     kernel), k_x an SE-ARD kernel on the box-normalised point with BoTorch's dimension-scaled
     lengthscale prior, k_c an SE-ARD kernel on (c - context) / context_scale with a
-    LogNormal(0, 1) lengthscale prior (median: one context_scale); hyperparameters by type-II ML. The noise
-    variance has BoTorch's LogNormal(-4, 1) prior and is at least ``noise_floor`` in standardised
-    reward units (BoTorch's 1e-4 by default): rewards spanning decimetres at earlier contexts and
-    millimetres at the current one may need a lower floor to tell the millimetres apart.
+    LogNormal(0, 1) lengthscale prior (median: one context_scale); hyperparameters by type-II ML.
     The next point is argmax_x mu(x, c_t) + kappa sigma(x, c_t) over the box with the context
     held at c_t (``optimize_acqf(..., fixed_features=...)``): a far earlier context, once its
     lengthscale is fitted, has k_c ~ 0 and no say.
@@ -55,7 +43,6 @@ class ContextualOptimizer(BayesianOptimizer):
         context: (C,) the current context c_t; context_scale: (C,) or a number.
         kappa, num_restarts, raw_samples, seed, fit_maxiter, subspace: as :class:`BayesianOptimizer`
             (UCB only); with ``subspace`` k_x is the subspace kernel of the point.
-        noise_floor: lower bound of the noise variance, standardised units (default 1e-4).
 
     Example:
         >>> bo = ContextualOptimizer(gplvm.bounds, context=bowl, context_scale=0.05)
@@ -65,8 +52,7 @@ class ContextualOptimizer(BayesianOptimizer):
     """
 
     def __init__(self, bounds, context, context_scale=1.0, kappa: float = 1.0, num_restarts: int = 8,
-                 raw_samples: int = 256, seed: int = 0, fit_maxiter: int | None = None, subspace=None,
-                 noise_floor: float = MIN_INFERRED_NOISE_LEVEL):
+                 raw_samples: int = 256, seed: int = 0, fit_maxiter: int | None = None, subspace=None):
         super().__init__(bounds, kappa=kappa, num_restarts=num_restarts, raw_samples=raw_samples, seed=seed,
                          fit_maxiter=fit_maxiter, subspace=subspace)
         self.context = as_tensor(context, "context", ndim=1)
@@ -74,9 +60,6 @@ class ContextualOptimizer(BayesianOptimizer):
         if not (scale > 0).all():
             raise ValueError(f"context_scale must be positive, got {scale.tolist()}")
         self.context_scale = scale
-        if not (isinstance(noise_floor, (int, float)) and 0 < noise_floor < 1):
-            raise ValueError(f"noise_floor must be a number in (0, 1), got {noise_floor!r}")
-        self.noise_floor = float(noise_floor)
         self.train_C = torch.empty(0, self.context.shape[0], dtype=DTYPE)
 
     @property
@@ -109,8 +92,7 @@ class ContextualOptimizer(BayesianOptimizer):
         k_c = RBFKernel(ard_num_dims=C, active_dims=list(range(Q, Q + C)), lengthscale_prior=LogNormalPrior(0.0, 1.0),
                         lengthscale_constraint=GreaterThan(1e-3, transform=None, initial_value=1.0))
         model = SingleTaskGP(self._inputs(self.train_X, self.train_C), self.train_R.unsqueeze(-1),
-                             covar_module=k_x * k_c, likelihood=gaussian_likelihood(self.noise_floor),
-                             input_transform=Normalize(Q + C, bounds=box),
+                             covar_module=k_x * k_c, input_transform=Normalize(Q + C, bounds=box),
                              outcome_transform=Standardize(1))
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*not standardized.*")
@@ -168,15 +150,14 @@ class ContextualOptimizer(BayesianOptimizer):
     def state_dict(self) -> dict:
         """Settings and observations; :meth:`from_state_dict` rebuilds an identical optimiser."""
         return {**super().state_dict(), "context": self.context, "context_scale": self.context_scale,
-                "train_C": self.train_C, "noise_floor": self.noise_floor}
+                "train_C": self.train_C}
 
     @classmethod
     def from_state_dict(cls, state: dict) -> "ContextualOptimizer":
         """The optimiser saved by :meth:`state_dict` (the GP is refitted on first use)."""
         bo = cls(state["bounds"], state["context"], state["context_scale"], kappa=state["kappa"],
                  num_restarts=state["num_restarts"], raw_samples=state["raw_samples"], seed=state["seed"],
-                 fit_maxiter=state.get("fit_maxiter"), subspace=state.get("subspace"),
-                 noise_floor=state.get("noise_floor", MIN_INFERRED_NOISE_LEVEL))
+                 fit_maxiter=state.get("fit_maxiter"), subspace=state.get("subspace"))
         bo.bounds = state["bounds"]
         if state["train_X"].shape[0]:
             bo.observe(state["train_X"], state["train_R"], state["train_C"])

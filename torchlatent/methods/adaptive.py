@@ -196,13 +196,8 @@ class AdaptiveMIGPLVM(Method):
                                                batch=self.options["batch_acquisition"])
         else:
             self.surrogate = ContextualOptimizer(hull, self.earlier.context, self.earlier.context_scale,
-                                                 kappa=self.options["kappa"], seed=self.seed,
-                                                 **self._contextual_settings())
+                                                 kappa=self.options["kappa"], seed=self.seed)
         self.box = self.surrogate.bounds.clone() if torch.equal(hull, box) else box
-
-    def _contextual_settings(self) -> dict:
-        """Extra keyword arguments of the warm-started surrogate (:class:`ContextualOptimizer`)."""
-        return {}
 
     def decode(self, points: torch.Tensor) -> torch.Tensor:
         """Weights (M, D) of search points (M, Q + P): w = untransform(mu(z) + V (s * r))."""

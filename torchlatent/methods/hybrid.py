@@ -155,8 +155,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "warm_full_prior": Option(10, "thompson: the full arm's prior failures in a run warm-started from "
                                       "earlier rollouts (full_prior: from scratch)", low=0,
                                   before=lambda stored: stored.get("full_prior", 0)),
-        "warm_noise_floor": Option(1e-4, "warm start: lower bound of both surrogates' noise variance, in "
-                                         "standardised reward units", low=1e-12, high=0.1, before=1e-4),
         "grow_dims": Option(4, "a growth takes P to 2 P + grow_dims", low=1),
         "context_prior": Option("seen", "warm start: context scale from the contexts seen, or the task's",
                                 choices=CONTEXT_PRIORS),
@@ -194,9 +192,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             earlier = WarmStart(earlier.weights, earlier.rewards, earlier.contexts, earlier.context, scale,
                                 earlier.first)
         super().warm_start(earlier)
-
-    def _contextual_settings(self) -> dict:
-        return {"noise_floor": self.options["warm_noise_floor"]}
 
     def reward_transform(self) -> str:
         """``"log"`` from scratch and ``"none"`` when warm-started from other contexts
@@ -269,8 +264,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             self.full = BayesianOptimizer(domain, refit_every=o["full_refit_every"], **settings)
         else:
             e = self.earlier
-            self.full = ContextualOptimizer(domain, e.context, e.context_scale, **settings,
-                                            **self._contextual_settings())
+            self.full = ContextualOptimizer(domain, e.context, e.context_scale, **settings)
             self.full.observe(self.full_points(e.weights), self.target(e.rewards), e.contexts)
         if own.shape[0]:
             self.full.observe(own, self.target(self.obs_R))
