@@ -156,11 +156,6 @@ class AdaptiveMIGPLVM(Method):
         self.first_queue = earlier.first.clone()
 
     @property
-    def transfer(self) -> WarmStart | None:
-        """The earlier runs whose rollouts the surrogate models beside the run's own (warm start), or None."""
-        return self.earlier
-
-    @property
     def latent_model(self):
         """The current (refitted) embedding when a search point is a latent point alone (no residual)."""
         return self.embedding if self.n_residual == 0 else None
@@ -195,12 +190,12 @@ class AdaptiveMIGPLVM(Method):
         if carried is not None and carried.shape[0]:
             hull = torch.stack([torch.minimum(box[0], carried.min(0).values),
                                 torch.maximum(box[1], carried.max(0).values)])
-        if self.transfer is None:
+        if self.earlier is None:
             self.surrogate = BayesianOptimizer(hull, kappa=self.options["kappa"], seed=self.seed,
                                                refit_every=self.options["surrogate_refit_every"],
                                                batch=self.options["batch_acquisition"])
         else:
-            self.surrogate = ContextualOptimizer(hull, self.transfer.context, self.transfer.context_scale,
+            self.surrogate = ContextualOptimizer(hull, self.earlier.context, self.earlier.context_scale,
                                                  kappa=self.options["kappa"], seed=self.seed)
         self.box = self.surrogate.bounds.clone() if torch.equal(hull, box) else box
 
@@ -237,7 +232,7 @@ class AdaptiveMIGPLVM(Method):
 
     def _observe_earlier(self, points: torch.Tensor) -> None:
         """The earlier runs' rollouts at their search points (M, Q + P) into the surrogate."""
-        self.surrogate.observe(points, self.target(self.transfer.rewards), self.transfer.contexts)
+        self.surrogate.observe(points, self.target(self.earlier.rewards), self.earlier.contexts)
 
     # ------------------------------------------------------------------ protocol
     def ask_limit(self) -> int | None:
@@ -282,7 +277,7 @@ class AdaptiveMIGPLVM(Method):
         the first (warm-started), the earlier point of highest posterior mean at the current
         context (earlier rewards were earned at other contexts)."""
         X, R = self.surrogate.train_X, self.surrogate.train_R
-        own = X.shape[0] - (0 if self.transfer is None else self.transfer.n_rollouts)
+        own = X.shape[0] - (0 if self.earlier is None else self.earlier.n_rollouts)
         if own:
             return X[-own:][R[-own:].argmax()]
         return X[self.surrogate.predict(X)[0].argmax()]
@@ -326,9 +321,9 @@ class AdaptiveMIGPLVM(Method):
         points = self.points_of(self.obs_W, self.embedding.latent[n_demos:])
         for i in sorted(self.pending_points):
             self.pending_points[i] = self.points_of(self.pending[i].weights[None])[0]
-        earlier = points[:0] if self.transfer is None else self.points_of(self.transfer.weights)
+        earlier = points[:0] if self.earlier is None else self.points_of(self.earlier.weights)
         self._new_surrogate(torch.cat([earlier, points, *[x[None] for x in self.pending_points.values()]]))
-        if self.transfer is not None:
+        if self.earlier is not None:
             self._observe_earlier(earlier)
         self.surrogate.observe(points, self.target(self.obs_R))
 

@@ -155,9 +155,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "warm_full_prior": Option(10, "thompson: the full arm's prior failures in a run warm-started from "
                                       "earlier rollouts (full_prior: from scratch)", low=0,
                                   before=lambda stored: stored.get("full_prior", 0)),
-        "warm_refine_stall": Option(0, "warm start: after this many failed latent-arm batches in a row both "
-                                       "arms drop the earlier contexts' rollouts and refine on the run's own, "
-                                       "-log(-R) (0: never)", low=0, before=0),
         "grow_dims": Option(4, "a growth takes P to 2 P + grow_dims", low=1),
         "context_prior": Option("seen", "warm start: context scale from the contexts seen, or the task's",
                                 choices=CONTEXT_PRIORS),
@@ -166,7 +163,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     }
 
     def __init__(self, weights, rewards, seed: int = 0, n_seed: int = 10, **options):
-        self.refining = False  # warm-started, the earlier rollouts dropped (warm_refine_stall)
         super().__init__(weights, rewards, seed, n_seed, **options)
         W = self.demo_weights
         self.full_mean = W.mean(0)
@@ -180,7 +176,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.full_region: TrustRegion | None = None
         self.full_arm: set[int] = set()  # ids of pending proposals made by the full-space arm
         self.arm_record = torch.zeros(2, 2, dtype=torch.long)  # [arm, (successes, failures)], ARMS order
-        self.n_latent_fail = 0  # consecutive failed latent-arm search batches
 
     @classmethod
     def check_ranges(cls, options: dict) -> None:
@@ -198,27 +193,13 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                                 earlier.first)
         super().warm_start(earlier)
 
-    @property
-    def transfer(self):
-        """The earlier runs, until a warm-started run refines on its own rollouts alone."""
-        return None if self.refining else self.earlier
-
-    def _refine(self) -> None:
-        """Drop the earlier contexts' rollouts from both arms' surrogates: the latent arm refits
-        on the run's own observations (-log(-R) with ``reward_transform="auto"``), the full arm
-        starts afresh on them if it has started."""
-        self.refining = True
-        self.refit()
-        if self.full is not None:
-            self._start_full()
-
     def reward_transform(self) -> str:
         """``"log"`` from scratch and ``"none"`` when warm-started from other contexts
         (``reward_transform="auto"``), else the option's value."""
         chosen = self.options["reward_transform"]
         if chosen != "auto":
             return chosen
-        return "log" if self.transfer is None else "none"
+        return "log" if self.earlier is None else "none"
 
     # ------------------------------------------------------------------ growing subspace
     def _new_directions(self) -> None:
@@ -272,17 +253,17 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         margin = self.options["full_margin"] * (high - low)
         domain = torch.stack([low - margin, high + margin])
         own = self.full_points(self.obs_W)
-        carried = own if self.transfer is None else torch.cat([self.full_points(self.transfer.weights), own])
+        carried = own if self.earlier is None else torch.cat([self.full_points(self.earlier.weights), own])
         domain = torch.stack([torch.minimum(domain[0], carried.min(0).values),
                               torch.maximum(domain[1], carried.max(0).values)])
         o = self.options
         settings = {"kappa": o["kappa"], "seed": self.seed, "num_restarts": 4, "raw_samples": 512,
                     "fit_maxiter": o["full_fit_maxiter"] or None,
                     "subspace": self._demo_subspace() if o["full_kernel"] == "subspace" else None}
-        if self.transfer is None:
+        if self.earlier is None:
             self.full = BayesianOptimizer(domain, refit_every=o["full_refit_every"], **settings)
         else:
-            e = self.transfer
+            e = self.earlier
             self.full = ContextualOptimizer(domain, e.context, e.context_scale, **settings)
             self.full.observe(self.full_points(e.weights), self.target(e.rewards), e.contexts)
         if own.shape[0]:
@@ -372,12 +353,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         for arm, made in enumerate((searched & ~by_full, searched & by_full)):
             if made.any():
                 self.arm_record[arm, 0 if improves(best_before, rewards[made]) else 1] += 1
-        latent = searched & ~by_full
-        if latent.any():
-            self.n_latent_fail = 0 if improves(best_before, rewards[latent]) else self.n_latent_fail + 1
-        k = self.options["warm_refine_stall"]
-        if k and self.earlier is not None and not self.refining and self.n_latent_fail >= k:
-            self._refine()
         if self._thompson:
             return
         improved = improves(best_before, rewards[searched])
@@ -404,7 +379,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     def _state(self) -> dict:
         state = {**super()._state(), "stage": self.stage, "n_stall": self.n_stall, "n_stalls": self.n_stalls,
                  "n_expansions": self.n_expansions, "n_residual": self.n_residual, "full_arm": sorted(self.full_arm),
-                 "arm_record": self.arm_record, "refining": self.refining, "n_latent_fail": self.n_latent_fail}
+                 "arm_record": self.arm_record}
         if self.full is not None:
             state["full"] = self.full.state_dict()
             state["full_region"] = self.full_region.state_dict()
@@ -417,6 +392,5 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.n_expansions = int(state.get("n_expansions", 0))
         self.full_arm = {int(i) for i in state.get("full_arm", [])}
         self.arm_record = state.get("arm_record", torch.zeros(2, 2, dtype=torch.long)).clone()
-        self.refining, self.n_latent_fail = bool(state.get("refining", False)), int(state.get("n_latent_fail", 0))
         self.full = optimizer_from_state_dict(state["full"]) if "full" in state else None
         self.full_region = TrustRegion.from_state_dict(state["full_region"]) if "full" in state else None
