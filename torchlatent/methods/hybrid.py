@@ -148,9 +148,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                               choices=FULL_KERNELS, before="ard"),
         "full_fit_maxiter": Option(100, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
                                         "convergence)", low=0, before=0),
-        "discount": Option(1.0, "thompson: each told search batch multiplies both arms' success and failure "
-                                "counts by this before adding its own (1: no forgetting)", low=0.5, high=1.0,
-                           before=1.0),
         "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
                                          "win-stay lose-shift after `stall` failures", choices=ALLOCATIONS),
         "full_prior": Option(0, "thompson: failures the full arm's Beta prior starts with from scratch (0: "
@@ -179,7 +176,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.full_region: TrustRegion | None = None
         self.full_arm: set[int] = set()  # ids of pending proposals made by the full-space arm
         self.arm_record = torch.zeros(2, 2, dtype=torch.long)  # [arm, (successes, failures)], ARMS order
-        self.arm_evidence = torch.zeros(2, 2, dtype=DTYPE)  # arm_record discounted by ``discount`` per batch
 
     @classmethod
     def check_ranges(cls, options: dict) -> None:
@@ -309,7 +305,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         """Thompson sampling: the arm whose Beta(1 + successes, 1 + failures) draw is larger (the
         full arm's failures counted from ``full_prior``, or ``warm_full_prior`` when warm-started)."""
         rng = np.random.default_rng([self.seed, self.n_proposed])
-        successes, failures = self.arm_evidence.unbind(1)
+        successes, failures = self.arm_record.unbind(1)
         prior = np.array([0, self.options["warm_full_prior" if self.earlier is not None else "full_prior"]])
         draws = rng.beta(1 + successes.numpy(), 1 + failures.numpy() + prior)
         return ARMS[int(draws.argmax())]
@@ -354,12 +350,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                 self._expand_full()
         if best_before is None or not searched.any():
             return
-        self.arm_evidence *= self.options["discount"]
         for arm, made in enumerate((searched & ~by_full, searched & by_full)):
             if made.any():
-                outcome = 0 if improves(best_before, rewards[made]) else 1
-                self.arm_record[arm, outcome] += 1
-                self.arm_evidence[arm, outcome] += 1
+                self.arm_record[arm, 0 if improves(best_before, rewards[made]) else 1] += 1
         if self._thompson:
             return
         improved = improves(best_before, rewards[searched])
@@ -386,7 +379,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     def _state(self) -> dict:
         state = {**super()._state(), "stage": self.stage, "n_stall": self.n_stall, "n_stalls": self.n_stalls,
                  "n_expansions": self.n_expansions, "n_residual": self.n_residual, "full_arm": sorted(self.full_arm),
-                 "arm_record": self.arm_record, "arm_evidence": self.arm_evidence}
+                 "arm_record": self.arm_record}
         if self.full is not None:
             state["full"] = self.full.state_dict()
             state["full_region"] = self.full_region.state_dict()
@@ -399,6 +392,5 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.n_expansions = int(state.get("n_expansions", 0))
         self.full_arm = {int(i) for i in state.get("full_arm", [])}
         self.arm_record = state.get("arm_record", torch.zeros(2, 2, dtype=torch.long)).clone()
-        self.arm_evidence = state.get("arm_evidence", self.arm_record.to(DTYPE)).clone()
         self.full = optimizer_from_state_dict(state["full"]) if "full" in state else None
         self.full_region = TrustRegion.from_state_dict(state["full_region"]) if "full" in state else None
