@@ -293,21 +293,24 @@ def test_options_are_checked():
 def test_full_fit_maxiter_reaches_the_full_arm_from_scratch_and_warm_started(setting, maxiter, expected):
     task, data = setting
     for earlier in (None, _earlier(data, task)):
-        method = build(data, design="handover", stall=1, full_fit_maxiter=maxiter)
-        if earlier is not None:
-            method.warm_start(earlier)
-        drive(method, task, data, 10)
+        method = _handed_over(data, task, earlier, full_fit_maxiter=maxiter)
         assert method.stage == "full" and method.full.fit_maxiter == expected
+
+
+def _handed_over(data, task, earlier, **options):
+    """A hand-over run (warm-started from ``earlier`` unless None) after 10 executions."""
+    method = build(data, design="handover", stall=1, **options)
+    if earlier is not None:
+        method.warm_start(earlier)
+    drive(method, task, data, 10)
+    return method
 
 
 @pytest.mark.parametrize("kernel", ["ard", "subspace"])
 def test_full_kernel_subspace_gives_the_full_arm_the_demos_principal_directions(setting, kernel):
     task, data = setting
     for earlier in (None, _earlier(data, task)):
-        method = build(data, design="handover", stall=1, full_kernel=kernel)
-        if earlier is not None:
-            method.warm_start(earlier)
-        drive(method, task, data, 10)
+        method = _handed_over(data, task, earlier, full_kernel=kernel)
         assert method.stage == "full"
         if kernel == "ard":
             assert method.full.subspace is None
