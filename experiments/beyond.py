@@ -28,6 +28,7 @@ from pathlib import Path
 
 import torch
 from toolkit.curves import best_so_far_curves, collect, distances, first_below
+from toolkit.script import run_script
 
 REACH_TARGET = (0.5, 0.0, -0.042)  # 2 cm below the lowest executed point of the 50 demos (-0.0217)
 
@@ -167,4 +168,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

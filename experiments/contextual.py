@@ -30,6 +30,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import torch
+from toolkit.script import run_script
 
 from torchlatent import optimize
 from torchlatent.cli.config import load_config
@@ -271,8 +272,15 @@ def report(config: dict, out: Path, done: dict) -> str:
     return table
 
 
-if __name__ == "__main__":
-    only = "--report-only" in sys.argv
-    config = load_config(sys.argv[1], [a for a in sys.argv[2:] if a != "--report-only"], sections=SECTION)
+def main() -> None:
+    args = sys.argv[1:]
+    if not args:
+        sys.exit(f"usage: {sys.argv[0]} CONFIG [key=value ...] [--report-only]")
+    only = "--report-only" in args
+    config = load_config(args[0], [a for a in args[1:] if a != "--report-only"], sections=SECTION)
     out = Path(config["output"]["dir"])
     print(report(config, out, finished(config, out) if only else run_all(config, out)))
+
+
+if __name__ == "__main__":
+    run_script(main)

@@ -19,6 +19,8 @@ import statistics
 import time
 from pathlib import Path
 
+from toolkit.script import run_script
+
 from torchlatent import optimize
 from torchlatent.tasks import FeedingTask, PointReachTask, ViaPointTask
 
@@ -123,4 +125,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -36,6 +36,7 @@ import statistics
 from pathlib import Path
 
 from toolkit.curves import best_so_far_curves, collect, distances, first_below
+from toolkit.script import run_script
 
 from torchlatent.cli.config import load_config
 from torchlatent.cli.sweep import run_sweep
@@ -338,4 +339,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

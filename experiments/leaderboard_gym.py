@@ -20,6 +20,8 @@ import math
 import statistics
 from pathlib import Path
 
+from toolkit.script import run_script
+
 from torchlatent.cli.config import load_config
 from torchlatent.cli.runner import load_demos, make_task
 from torchlatent.primitives.promp import ProMP
@@ -107,4 +109,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -10,12 +10,20 @@ import sys
 from pathlib import Path
 
 from toolkit.curves import report_sweep
+from toolkit.script import run_script
 
 from torchlatent.cli.config import load_config
 from torchlatent.cli.sweep import run_sweep
 
-if __name__ == "__main__":
+
+def main() -> None:
+    if len(sys.argv) < 2:
+        sys.exit(f"usage: {sys.argv[0]} CONFIG [key=value ...]")
     config = load_config(sys.argv[1], sys.argv[2:])
     for line in run_sweep(config):
         print(line, flush=True)
     print(report_sweep(Path(config["output"]["dir"])))
+
+
+if __name__ == "__main__":
+    run_script(main)

@@ -10,9 +10,17 @@ import json
 import sys
 
 from toolkit.reprojection import SECTION, run_reprojection_study
+from toolkit.script import run_script
 
 from torchlatent.cli.config import load_config
 
-if __name__ == "__main__":
+
+def main() -> None:
+    if len(sys.argv) < 2:
+        sys.exit(f"usage: {sys.argv[0]} CONFIG [key=value ...]")
     config = load_config(sys.argv[1], sys.argv[2:], sections=SECTION)
     print(json.dumps(run_reprojection_study(config), indent=2))
+
+
+if __name__ == "__main__":
+    run_script(main)

@@ -14,8 +14,12 @@ from pathlib import Path
 
 from toolkit.reprojection_report import plot_summary, records, tables
 from toolkit.reprojection_study import load_study_config, run_study
+from toolkit.script import run_script
 
-if __name__ == "__main__":
+
+def main() -> None:
+    if len(sys.argv) < 2:
+        sys.exit(f"usage: {sys.argv[0]} CONFIG [key=value ...]")
     start = time.perf_counter()
     config = load_study_config(sys.argv[1], sys.argv[2:])
     summary = run_study(config)
@@ -26,3 +30,7 @@ if __name__ == "__main__":
     plot_summary(summary, Path(config["figure"]))
     print(tables(summary))
     print(f"run time {time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    run_script(main)
