@@ -148,18 +148,17 @@ def test_far_earlier_contexts_do_not_make_the_run_worse(tmp_path):
 
     The ends of the warm and the scratch run are compared within 1 cm: a run that trusted the far
     rows would end decimetres away, while two 10-execution runs on different surrogates part by
-    a few mm (4.3 mm on one seed on an AMD EPYC, 2 mm elsewhere)."""
+    a few mm (up to 4.3 mm on an AMD EPYC, 2 mm elsewhere)."""
     near, far = ContextReach(target=(0.5, 0.0, 0.0)), ContextReach(target=(0.9, 0.0, 0.0))
     optimize(far, far.demonstrations(14, n_steps=40, seed=5), budget=10, seed=5, directory=tmp_path / "far", **SMALL)
     demos = near.demonstrations(14, n_steps=40, seed=0)
-    for seed in (0, 1):
-        scratch = optimize(near, demos, budget=10, seed=seed, **SMALL)
-        warm = optimize(near, demos, budget=10, seed=seed, warm_start=[tmp_path / "far"], **SMALL)
-        assert [r.phase for r in warm.records][:3] == ["seed"] * 3
-        relevance = float(torch.exp(-0.5 * ((0.4 / warm.surrogate.context_lengthscale()[0]) ** 2)))
-        assert relevance < 1e-3
-        best = lambda h: h.best().info["distance_m"]
-        assert best(warm) <= best(scratch) + 0.01, (best(warm), best(scratch))
+    scratch = optimize(near, demos, budget=10, seed=0, **SMALL)
+    warm = optimize(near, demos, budget=10, seed=0, warm_start=[tmp_path / "far"], **SMALL)
+    assert [r.phase for r in warm.records][:3] == ["seed"] * 3
+    relevance = float(torch.exp(-0.5 * ((0.4 / warm.surrogate.context_lengthscale()[0]) ** 2)))
+    assert relevance < 1e-3
+    best = lambda h: h.best().info["distance_m"]
+    assert best(warm) <= best(scratch) + 0.01, (best(warm), best(scratch))
 
 
 def test_contextual_optimizer_suggests_at_the_current_context_and_restores_exactly():

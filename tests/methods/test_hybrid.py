@@ -15,7 +15,9 @@ from torchlatent.primitives.demos import DemoSet
 from torchlatent.tasks import PointReachTask
 from torchlatent.testing import drive, reward_of
 
-SMALL = {"latent_dim": 2, "refit_every": 3, "refit_iter": 10}
+# small fits: the tests check mechanisms, not how close a run gets
+LATENT = {"latent_dim": 2, "refit_every": 3, "refit_iter": 10}
+SMALL = {**LATENT, "full_fit_maxiter": 10}
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +45,7 @@ def test_latent_stage_is_mi_gplvm_adaptive_until_the_stall(setting):
     """Before the first stall every proposal is the adaptive method's, bit for bit."""
     task, data = setting
     hybrid = build(data, seed=3, design="handover", stall=1000)
-    adaptive = make_method("mi-gplvm-adaptive", data.weights, data.rewards, seed=3, n_seed=4, **SMALL)
+    adaptive = make_method("mi-gplvm-adaptive", data.weights, data.rewards, seed=3, n_seed=4, **LATENT)
     for a, b in zip(drive(hybrid, task, data, 9), drive(adaptive, task, data, 9), strict=True):
         assert torch.equal(a.weights, b.weights) and torch.equal(a.point, b.point)
     assert hybrid.stage == "latent" and hybrid.n_stalls == 0
@@ -180,8 +182,7 @@ from torchlatent.primitives.demos import DemoSet
 from torchlatent.tasks import PointReachTask
 task = PointReachTask(target=(0.5, 0.0, -0.03))
 data = DemoSet.from_task(PointReachTask(), PointReachTask().demonstrations(16, n_steps=40, seed=0), n_basis=5)
-m = make_method("mi-gplvm-hybrid", data.weights, data.rewards, seed=5, n_seed=4, latent_dim=2, refit_every=3,
-                refit_iter=10, stall=2, **OPTIONS)
+m = make_method("mi-gplvm-hybrid", data.weights, data.rewards, seed=5, n_seed=4, stall=2, **OPTIONS)
 out = []
 for _ in range(12):
     [p] = m.ask()
@@ -193,7 +194,7 @@ print(m.n_stalls + (m.full is not None), hashlib.sha256(json.dumps(out).encode()
 
 @pytest.mark.parametrize("design", DESIGNS)
 def test_same_seed_same_proposals_across_processes(design):
-    script = SCRIPT.replace("OPTIONS", repr(DESIGNS[design]))
+    script = SCRIPT.replace("OPTIONS", repr({**SMALL, **DESIGNS[design]}))
     outputs = {subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
                for _ in range(2)}
     assert len(outputs) == 1 and int(outputs.pop().split()[0]) >= 1
@@ -298,11 +299,15 @@ def test_full_fit_maxiter_reaches_the_full_arm_from_scratch_and_warm_started(set
 
 
 def _handed_over(data, task, earlier, **options):
-    """A hand-over run (warm-started from ``earlier`` unless None) after 10 executions."""
+    """A hand-over run (warm-started from ``earlier`` unless None), stopped at the hand-over
+    (at most 10 executions in), before the full arm's first fit."""
     method = build(data, design="handover", stall=1, **options)
     if earlier is not None:
         method.warm_start(earlier)
-    drive(method, task, data, 10)
+    for _ in range(10):
+        if method.stage == "full":
+            break
+        drive(method, task, data, 1)
     return method
 
 
