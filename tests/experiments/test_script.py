@@ -21,7 +21,8 @@ def test_a_config_error_is_one_line_on_stderr_and_status_2(capsys, monkeypatch):
     with pytest.raises(SystemExit) as exit_:
         run_script(main)
     assert exit_.value.code == 2
-    assert capsys.readouterr().err == "leaderboard.py: error: unknown config key 'sweep.worker' (did you mean 'workers'?)\n"
+    expected = "leaderboard.py: error: unknown config key 'sweep.worker' (did you mean 'workers'?)\n"
+    assert capsys.readouterr().err == expected
 
 
 def test_an_interrupt_is_status_130(capsys, monkeypatch):
