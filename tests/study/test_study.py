@@ -75,6 +75,22 @@ def test_budget_and_peek(tmp_path, reach):
     assert Study.load(tmp_path / "s", read_only=True).peek() is None
 
 
+def test_proposals_do_not_depend_on_the_callers_torch_threads(reach):
+    """A study's method computes on one thread, as the run loop does, whatever the caller set."""
+    task, demos, rewards = reach
+    histories = []
+    for threads in (1, 2):
+        torch.set_num_threads(threads)  # the autouse fixture restores it
+        study = Study.create(None, demos, rewards, method="mi-gplvm-adaptive", n_seed=3, seed=0, n_trials=10,
+                             n_basis=5, latent_dim=2, refit_every=3, refit_iter=10)
+        for _ in range(10):
+            trial = study.ask()
+            study.tell(trial.number, task.rollout(trial.trajectory).reward)
+        assert torch.get_num_threads() == threads
+        histories.append(torch.stack([t.weights for t in study.trials]))
+    assert torch.equal(*histories)
+
+
 def test_studies_in_memory_need_no_directory(reach):
     task, demos, rewards = reach
     study = Study.create(None, demos, rewards, method="cmaes", n_basis=5, popsize=3)

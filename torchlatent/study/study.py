@@ -34,6 +34,7 @@ import torch
 from torchlatent._checks import DTYPE, as_tensor, check_positive_int
 from torchlatent.methods import Method, Proposal, make_method, registry, warm_start_method
 from torchlatent.primitives.demos import DemoSet
+from torchlatent.runtime import torch_threads
 from torchlatent.study.earlier_runs import read_earlier_runs, resolve_runs
 from torchlatent.study.journal import (
     FORMAT,
@@ -109,6 +110,7 @@ class Study(StudyView):
 
     # ------------------------------------------------------------------ construction
     @classmethod
+    @torch_threads()
     def create(cls, directory, demos, demo_rewards, method: str = "mi-gplvm", n_seed: int = 10, seed: int = 0,
                n_basis: int = 11, budget: int | None = None, metric_names=(), goals=None, demo_metrics=None,
                label: str | None = None, overwrite: bool = False, context=None, context_scale=None, warm_start=(),
@@ -178,6 +180,7 @@ class Study(StudyView):
         return study
 
     @classmethod
+    @torch_threads()
     def load(cls, directory, read_only: bool = False) -> "Study":
         """Reopen the study in ``directory`` (in any process). ``read_only`` takes no lock and
         writes nothing (a torn last line of rollouts.jsonl is then only skipped)."""
@@ -302,6 +305,7 @@ class Study(StudyView):
         """The trials after the ``n_seed`` seed trials (what the config key ``budget`` counts)."""
         return None if self.spec["budget"] is None else self.spec["budget"] - self.spec["n_seed"]
 
+    @torch_threads()
     def peek(self) -> Trial | None:
         """The trial ``ask`` would return next, computed without writing anything (None when the
         budget is used up). The study object must not be used for ask/tell afterwards."""
@@ -318,8 +322,10 @@ class Study(StudyView):
     # ------------------------------------------------------------------ persistence
     @contextlib.contextmanager
     def _session(self):
-        """The storage's exclusive access for one ask or tell, caught up with the files first."""
-        with self.storage.session() as changed:
+        """The storage's exclusive access for one ask or tell, caught up with the files first; the
+        method computes on one torch thread, as in the run loop, so that a study's proposals do not
+        depend on the calling process's thread count."""
+        with torch_threads(), self.storage.session() as changed:
             if changed or self._stale:
                 self._catch_up(repair=True)
             yield
