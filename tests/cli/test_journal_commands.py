@@ -36,7 +36,7 @@ def reach():
 def new_study(path, reach, method="reps", **options):
     _, demos, rewards = reach
     options = {"latent_dim": 2, **options} if method == "mi-gplvm" else {"batch": 3, **options}
-    return Study.create(path, demos, rewards, method=method, n_seed=3, seed=0, budget=9, n_basis=5,
+    return Study.create(path, demos, rewards, method=method, n_seed=3, seed=0, n_trials=9, n_basis=5,
                         metric_names=("distance_m",), **options)
 
 
