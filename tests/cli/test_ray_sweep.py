@@ -85,7 +85,7 @@ def test_a_terminated_sweep_ends_its_workers_and_resumes(tmp_path):
     import subprocess
     import time
 
-    overrides = [*TINY, "budget=20", f"output.dir={tmp_path}"]
+    overrides = [*TINY, "budget=30", f"output.dir={tmp_path}"]
     proc = subprocess.Popen([sys.executable, "-m", "torchlatent.cli", "sweep", "experiments/configs/feeding.yaml",
                              *overrides], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "OMP_NUM_THREADS": "1"})
@@ -103,4 +103,4 @@ def test_a_terminated_sweep_ends_its_workers_and_resumes(tmp_path):
     assert main(["sweep", "experiments/configs/feeding.yaml", *overrides]) == 0
     for journal in journals:
         trials = [json.loads(line)["rollout"] for line in journal.read_text().splitlines()]
-        assert trials == list(range(22)) and (journal.parent / "summary.json").exists()
+        assert trials == list(range(32)) and (journal.parent / "summary.json").exists()

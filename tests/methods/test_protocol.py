@@ -10,8 +10,8 @@ from torchlatent.primitives.demos import DemoSet
 from torchlatent.tasks import PointReachTask
 
 SMALL = {"mi-gplvm": {"latent_dim": 2}, "gplvm": {"latent_dim": 2}, "reps": {"batch": 3}, "cmaes": {"popsize": 4},
-         "mi-gplvm-adaptive": {"latent_dim": 2, "refit_iter": 10},
-         "mi-gplvm-hybrid": {"latent_dim": 2, "refit_iter": 10, "full_fit_maxiter": 10}}
+         "mi-gplvm-adaptive": {"latent_dim": 2, "refit_every": 3, "refit_iter": 10},
+         "mi-gplvm-hybrid": {"latent_dim": 2, "refit_every": 3, "refit_iter": 10, "full_fit_maxiter": 10}}
 
 
 @pytest.fixture(scope="module")

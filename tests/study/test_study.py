@@ -91,6 +91,41 @@ def test_proposals_do_not_depend_on_the_callers_torch_threads(reach):
     assert torch.equal(*histories)
 
 
+def test_every_study_call_runs_the_method_on_one_thread(tmp_path, reach, monkeypatch):
+    """create, ask, ask_new, tell, fail, load (catching up) and peek compute on one thread; the
+    caller's count comes back after each."""
+    import torchlatent.study.study as study_module
+
+    seen = []
+
+    def recording(name, original):
+        def call(*args, **kwargs):
+            seen.append((name, torch.get_num_threads()))
+            return original(*args, **kwargs)
+        return call
+
+    def spied(*args, **kwargs):
+        method = recording("make_method", make_method)(*args, **kwargs)
+        for name in ("ask", "tell", "load_state_dict"):
+            setattr(method, name, recording(name, getattr(method, name)))
+        return method
+
+    make_method = study_module.make_method
+    monkeypatch.setattr(study_module, "make_method", spied)
+    task, _, _ = reach
+    torch.set_num_threads(2)  # the autouse fixture restores it
+    study = new_study(tmp_path / "s", reach, method="reps", batch=3)
+    first, second = study.ask(2)
+    study.tell(first.number, task.rollout(first.trajectory).reward)
+    study.fail(second.number, "gripper fault")
+    study.tell(study.ask_new().number, -1.0)
+    Study.load(tmp_path / "s").ask()  # a new process's view: load_state_dict, then ask
+    Study.load(tmp_path / "s", read_only=True).peek()
+    assert torch.get_num_threads() == 2
+    assert {name for name, _ in seen} == {"make_method", "ask", "tell", "load_state_dict"}
+    assert all(threads == 1 for _, threads in seen), seen
+
+
 def test_studies_in_memory_need_no_directory(reach):
     task, demos, rewards = reach
     study = Study.create(None, demos, rewards, method="cmaes", n_basis=5, popsize=3)
