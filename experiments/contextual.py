@@ -23,14 +23,13 @@ from __future__ import annotations
 import json
 import math
 import statistics
-import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import get_context
 from pathlib import Path
 
 import torch
-from toolkit.script import run_script
+from toolkit.script import config_arguments, run_script
 
 from torchlatent import optimize
 from torchlatent.cli.config import load_config
@@ -273,11 +272,9 @@ def report(config: dict, out: Path, done: dict) -> str:
 
 
 def main() -> None:
-    args = sys.argv[1:]
-    if not args:
-        sys.exit(f"usage: {sys.argv[0]} CONFIG [key=value ...] [--report-only]")
-    only = "--report-only" in args
-    config = load_config(args[0], [a for a in args[1:] if a != "--report-only"], sections=SECTION)
+    path, rest = config_arguments("[--report-only]")
+    only = "--report-only" in rest
+    config = load_config(path, [a for a in rest if a != "--report-only"], sections=SECTION)
     out = Path(config["output"]["dir"])
     print(report(config, out, finished(config, out) if only else run_all(config, out)))
 

@@ -6,20 +6,17 @@ Runs (or resumes) the sweep of the config, then writes learning_curves.png and r
 output.dir.
 """
 
-import sys
 from pathlib import Path
 
 from toolkit.curves import report_sweep
-from toolkit.script import run_script
+from toolkit.script import config_arguments, run_script
 
 from torchlatent.cli.config import load_config
 from torchlatent.cli.sweep import run_sweep
 
 
 def main() -> None:
-    if len(sys.argv) < 2:
-        sys.exit(f"usage: {sys.argv[0]} CONFIG [key=value ...]")
-    config = load_config(sys.argv[1], sys.argv[2:])
+    config = load_config(*config_arguments())
     for line in run_sweep(config):
         print(line, flush=True)
     print(report_sweep(Path(config["output"]["dir"])))

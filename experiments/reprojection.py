@@ -7,18 +7,15 @@ reprojection.png to output.dir.
 """
 
 import json
-import sys
 
 from toolkit.reprojection import SECTION, run_reprojection_study
-from toolkit.script import run_script
+from toolkit.script import config_arguments, run_script
 
 from torchlatent.cli.config import load_config
 
 
 def main() -> None:
-    if len(sys.argv) < 2:
-        sys.exit(f"usage: {sys.argv[0]} CONFIG [key=value ...]")
-    config = load_config(sys.argv[1], sys.argv[2:], sections=SECTION)
+    config = load_config(*config_arguments(), sections=SECTION)
     print(json.dumps(run_reprojection_study(config), indent=2))
 
 

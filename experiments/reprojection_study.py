@@ -8,20 +8,17 @@ Writes summary.json and cache/ (one file per fit: a rerun only fits what is miss
 """
 
 import json
-import sys
 import time
 from pathlib import Path
 
 from toolkit.reprojection_report import plot_summary, records, tables
 from toolkit.reprojection_study import load_study_config, run_study
-from toolkit.script import run_script
+from toolkit.script import config_arguments, run_script
 
 
 def main() -> None:
-    if len(sys.argv) < 2:
-        sys.exit(f"usage: {sys.argv[0]} CONFIG [key=value ...]")
     start = time.perf_counter()
-    config = load_study_config(sys.argv[1], sys.argv[2:])
+    config = load_study_config(*config_arguments())
     summary = run_study(config)
     results = Path(config["results"])
     results.parent.mkdir(parents=True, exist_ok=True)

@@ -19,3 +19,11 @@ def run_script(main: Callable[[], object]) -> None:
     except (ValueError, OSError) as err:
         print(f"{name}: error: {' '.join(str(err).split())}", file=sys.stderr)
         sys.exit(2)
+
+
+def config_arguments(usage_tail: str = "") -> tuple[str, list[str]]:
+    """The command line's config path and what follows it (``key=value`` overrides, flags); with
+    no config path the script exits with its usage line."""
+    if len(sys.argv) < 2:
+        sys.exit(f"usage: {sys.argv[0]} CONFIG [key=value ...]{' ' + usage_tail if usage_tail else ''}")
+    return sys.argv[1], sys.argv[2:]

@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from toolkit.script import run_script
+from toolkit.script import config_arguments, run_script
 
 from torchlatent.cli.config import ConfigError
 
@@ -49,3 +49,12 @@ def test_a_script_reports_bad_input_without_a_traceback(tmp_path):
     done = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert done.returncode == 2
     assert done.stderr == "leaderboard.py: error: unknown config key 'sweep.worker' (did you mean 'workers'?)\n"
+
+
+def test_config_arguments_split_the_command_line_or_give_the_usage(monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["contextual.py", "c.yaml", "budget=3", "--report-only"])
+    assert config_arguments("[--report-only]") == ("c.yaml", ["budget=3", "--report-only"])
+    monkeypatch.setattr(sys, "argv", ["contextual.py"])
+    with pytest.raises(SystemExit) as exit_:
+        config_arguments("[--report-only]")
+    assert exit_.value.code == "usage: contextual.py CONFIG [key=value ...] [--report-only]"
