@@ -60,11 +60,6 @@ VARIANTS = {
     "portfolio-m0-ts-fit100-sub": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace"},
     "portfolio-m0-ts-fit100-raw": {**THOMPSON, "full_fit_maxiter": 100, "reward_transform": "none"},
     "portfolio-m0-ts-fit100-L1.6": {**THOMPSON, "full_fit_maxiter": 100, "full_length_init": 1.6},
-    # the full arm's trust region reaches half its side beyond the domain's faces
-    "portfolio-m0-ts-fit100-beyond": {**THOMPSON, "full_fit_maxiter": 100, "full_beyond": True},
-    "portfolio-m0-ts-fit100-logei": {**THOMPSON, "full_fit_maxiter": 100, "full_acquisition": "logei"},
-    "portfolio-m0-ts-fit100-pca": {**THOMPSON, "full_fit_maxiter": 100, "full_coordinates": "principal"},
-    "portfolio-m0-ts-fit100-demos": {**THOMPSON, "full_fit_maxiter": 100, "full_demos": True},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",
                                         "full_expand": 0.5},
 }

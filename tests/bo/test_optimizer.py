@@ -28,17 +28,6 @@ def test_suggestion_lies_in_the_box_and_is_repeatable():
     assert torch.equal(x, bo2.suggest())
 
 
-def test_a_sub_box_beyond_the_box_is_clipped_unless_asked():
-    bounds = torch.tensor([[-1.0, -1.0], [1.0, 1.0]], dtype=torch.float64)
-    X, R = quadratic_data()
-    bo = BayesianOptimizer(bounds, kappa=1.0)
-    bo.observe(X, R)
-    region = torch.tensor([[0.5, 1.2], [0.9, 1.5]], dtype=torch.float64)  # the second side lies beyond the box
-    clipped, free = bo.suggest(bounds=region), bo.suggest(bounds=region, clip=False)
-    assert clipped[0, 1] == 1.0 and 0.5 <= clipped[0, 0] <= 0.9
-    assert ((free >= region[0]) & (free <= region[1])).all()
-
-
 def test_batch_suggestions():
     X, R = quadratic_data()
     bo = BayesianOptimizer(torch.tensor([[-1.0, -1.0], [1.0, 1.0]], dtype=torch.float64))

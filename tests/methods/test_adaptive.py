@@ -185,19 +185,6 @@ def test_trust_region_rules():
     assert TrustRegion.from_state_dict(region.state_dict()).state_dict() == region.state_dict()
 
 
-def test_trust_region_reaches_beyond_the_cube_only_when_asked():
-    region = TrustRegion(dim=3, length_init=0.4)
-    centre = torch.tensor([1.0, 0.5, -0.3], dtype=torch.float64)  # on a face, inside, beyond a face
-    lengthscales = torch.tensor([4.0, 1.0, 1.0], dtype=torch.float64)
-    inside = region.box(centre.clamp(0, 1), lengthscales)
-    assert (inside >= 0).all() and (inside <= 1).all()
-    box = region.box(centre, lengthscales, beyond=True)
-    half = 0.5 * 0.4 * lengthscales / lengthscales.log().mean().exp()
-    assert box[1, 0] == pytest.approx(1.2) and box[0, 0] == pytest.approx(1.0 - half[0])  # L / 2 past the face
-    assert torch.allclose(box[:, 1], torch.stack([0.5 - half[1], 0.5 + half[1]]))  # inside: as before
-    assert box[0, 2] == pytest.approx(-0.3 - half[2]) and box[1, 2] == pytest.approx(-0.3 + half[2])
-
-
 def test_gplvm_refit_with_point_weights_keeps_plain_fit(setting):
     _, data = setting
     plain = MIGPLVM(latent_dim=2).fit(data.weights, data.rewards)

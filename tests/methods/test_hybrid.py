@@ -73,7 +73,7 @@ def test_proposals_leave_the_latent_box_only_after_the_hand_over(setting):
             assert p.point.shape == (2,) and _in_demo_box(method, p) and _decoded(method, p)
         else:  # full weight space in demo units, inside the widened demo box
             assert p.point.shape == (data.weights.shape[1],)
-            assert torch.allclose(method.full_weights(p.point[None])[0], p.weights)
+            assert torch.allclose(method.full_mean + method.full_scale * p.point, p.weights)
             assert ((p.point >= method.full.bounds[0] - 1e-9) & (p.point <= method.full.bounds[1] + 1e-9)).all()
         stages.append(stage)
         method.tell([p], [reward_of(task, data, p.weights)])
@@ -123,7 +123,7 @@ def test_portfolio_switches_arms_at_each_stall_and_both_keep_every_observation(s
         if method.stage == "latent":  # on the decoded manifold, inside the latent box
             assert p.point.shape == (2,) and _in_demo_box(method, p) and _decoded(method, p)
         else:  # the full arm: weights in demo units inside the widened demo box
-            assert torch.allclose(method.full_weights(p.point[None])[0], p.weights)
+            assert torch.allclose(method.full_mean + method.full_scale * p.point, p.weights)
             assert ((p.point >= method.full.bounds[0] - 1e-9) & (p.point <= method.full.bounds[1] + 1e-9)).all()
         stages.append(method.stage)
         method.tell([p], [reward])
@@ -210,7 +210,7 @@ def test_the_full_domain_grows_only_at_the_faces_the_incumbent_lies_on(setting):
     width = demos.max(0).values - demos.min(0).values
     u = (low + high) / 2
     u[0], u[2] = high[0], low[2] - 0.1 * width[2]  # on the top face of 0, beyond the bottom face of 2
-    method.obs_W = torch.cat([method.obs_W, method.full_weights(u[None])])
+    method.obs_W = torch.cat([method.obs_W, (method.full_mean + method.full_scale * u)[None]])
     method.obs_R = torch.cat([method.obs_R, method.obs_R.max()[None] + 1.0])  # the new incumbent
     method._expand_full()
     new_low, new_high = method.full.bounds
@@ -242,49 +242,6 @@ def test_full_proposals_leave_the_demo_box_only_with_full_expand(setting):
             method.tell([p], [reward_of(task, data, p.weights)])
         outside[expand] = (leaving, method.n_expansions)
     assert outside[0.0] == (0, 0) and outside[1.0][0] >= 1 and outside[1.0][1] >= 1
-
-
-def test_full_beyond_lets_the_full_arm_step_past_the_domain_by_half_its_region(setting):
-    task, data = setting
-    method = build(data, seed=1, design="handover", stall=1, full_beyond=True)
-    drive(method, task, data, 6)
-    if method.full is None:
-        method._start_full()
-    low, high = method.full.bounds
-    width = high - low
-    beyond = 0
-    for _ in range(14):
-        incumbent = method.full_points(method.obs_W[method.obs_R.argmax()][None])[0]
-        [p] = method.ask()
-        if method.stage == "full":
-            reach = 0.5 * method.full_region.length * width + 1e-9
-            assert (p.point >= torch.minimum(low, incumbent - reach)).all()
-            assert (p.point <= torch.maximum(high, incumbent + reach)).all()
-            beyond += int(((p.point < low - 1e-9) | (p.point > high + 1e-9)).any())
-        method.tell([p], [reward_of(task, data, p.weights)])
-    assert beyond >= 1 and torch.equal(method.full.bounds, torch.stack([low, high]))  # the domain did not move
-
-
-def test_principal_coordinates_whiten_the_demos_and_invert_exactly(setting):
-    task, data = setting
-    few = make_method("mi-gplvm-hybrid", data.weights[:8], data.rewards[:8], n_seed=3,
-                      **{**SMALL, "full_coordinates": "principal"})  # 8 demos span 7 of 15 directions
-    U = few.full_points(few.demo_weights)
-    assert torch.allclose(U[:, :7].T @ U[:, :7] / 7, torch.eye(7, dtype=torch.float64), atol=1e-9)  # whitened
-    assert torch.allclose(U[:, 7:], torch.zeros_like(U[:, 7:]), atol=1e-9)  # the complement: no demo varies there
-    assert torch.allclose(few.full_weights(U), few.demo_weights, atol=1e-9)
-    low, high = few._demo_box()
-    assert (low <= -1).all() and (high >= 1).all()
-    method = build(data, seed=1, design="handover", stall=1, full_coordinates="principal")
-    full = 0
-    for _ in range(14):
-        [p] = method.ask()
-        if method.stage == "full":
-            full += 1
-            assert torch.allclose(method.full_weights(p.point[None])[0], p.weights)
-            assert ((p.point >= method.full.bounds[0] - 1e-9) & (p.point <= method.full.bounds[1] + 1e-9)).all()
-        method.tell([p], [reward_of(task, data, p.weights)])
-    assert full >= 1
 
 
 def _arms_after_failures(method, task, data, n=6) -> list[str]:
@@ -322,9 +279,6 @@ def test_options_are_checked():
     for options, name in [({"design": "bandit"}, "design"), ({"allocation": "ucb"}, "allocation"),
                           ({"full_refit_every": 0}, "full_refit_every"), ({"stall": 0}, "stall"),
                           ({"full_margin": -0.1}, "full_margin"), ({"full_expand": -1.0}, "full_expand"),
-                          ({"full_beyond": 1}, "full_beyond"),
-                          ({"full_coordinates": "pca"}, "full_coordinates"),
-                          ({"full_acquisition": "ei"}, "full_acquisition"),
                           ({"full_prior": -1}, "full_prior"), ({"full_fit_maxiter": -1}, "full_fit_maxiter"),
                           ({"warm_full_prior": -1}, "warm_full_prior"), ({"full_kernel": "rq"}, "full_kernel"),
                           ({"full_length_init": 2.0}, "full_length_init"),

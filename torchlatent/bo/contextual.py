@@ -112,16 +112,15 @@ class ContextualOptimizer(BayesianOptimizer):
         scaled = (self.train_C - self.context) / self.context_lengthscale()
         return float(torch.exp(-0.5 * (scaled**2).sum(-1)).max())
 
-    def suggest(self, q: int = 1, pending=None, bounds=None, clip: bool = True) -> torch.Tensor:
+    def suggest(self, q: int = 1, pending=None, bounds=None) -> torch.Tensor:
         """argmax of UCB at the current context over the box (or the sub-box ``bounds`` (2, Q), e.g.
-        a trust region, clamped to the box unless ``clip=False``); ``pending`` (P, Q) are points at
-        the current context still being evaluated (joint qUCB). Returns (q, Q) points."""
+        a trust region, clamped to the box); ``pending`` (P, Q) are points at the current context
+        still being evaluated (joint qUCB). Returns (q, Q) points."""
         q = check_positive_int(q, "q")
         box = self.bounds if bounds is None else as_tensor(bounds, "bounds", ndim=2)
         if box.shape != self.bounds.shape or not (box[1] >= box[0]).all():
             raise ValueError(f"bounds must be (2, {self.bounds.shape[1]}) with lower <= upper, got {box.tolist()}")
-        if clip:
-            box = torch.maximum(torch.minimum(box, self.bounds[1]), self.bounds[0])
+        box = torch.maximum(torch.minimum(box, self.bounds[1]), self.bounds[0])
         pending = None if pending is None or len(pending) == 0 else as_tensor(pending, "pending", ndim=2)
         model = self.model or self.fit()
         beta = self.kappa**2

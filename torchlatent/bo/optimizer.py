@@ -184,7 +184,7 @@ class BayesianOptimizer:
         """Keyword arguments of ``fit_gpytorch_mll`` that carry ``fit_maxiter``."""
         return {} if self.fit_maxiter is None else {"optimizer_kwargs": {"options": {"maxiter": self.fit_maxiter}}}
 
-    def suggest(self, q: int = 1, pending=None, bounds=None, clip: bool = True) -> torch.Tensor:
+    def suggest(self, q: int = 1, pending=None, bounds=None) -> torch.Tensor:
         """argmax of the acquisition over the box (Eq. 13), or over the sub-box ``bounds``.
 
         q > 1, or points still being evaluated (``pending`` (P, Q)), use the Monte-Carlo
@@ -194,14 +194,12 @@ class BayesianOptimizer:
         Args:
             bounds: (2, Q) box to search instead of ``self.bounds`` (e.g. a trust region); the
                 surrogate's input scaling stays that of ``self.bounds``.
-            clip: whether ``bounds`` is clipped to ``self.bounds`` (False: it may reach beyond).
 
         Returns:
-            (q, Q) points inside ``self.bounds``, or inside ``bounds`` if given (clipped to
-            ``self.bounds`` unless ``clip=False``).
+            (q, Q) points inside ``self.bounds`` (inside ``bounds`` if given).
         """
         q = check_positive_int(q, "q")
-        box = self.bounds if bounds is None else self._sub_box(bounds, clip)
+        box = self.bounds if bounds is None else self._sub_box(bounds)
         pending = None if pending is None or len(pending) == 0 else as_tensor(pending, "pending", ndim=2)
         if pending is not None and pending.shape[1] != self.bounds.shape[1]:
             raise ValueError(f"pending must have {self.bounds.shape[1]} columns, got {pending.shape[1]}")
@@ -241,12 +239,10 @@ class BayesianOptimizer:
         with torch.no_grad():
             return lower(torch.cat([x, self.train_X]).unsqueeze(1)).max()
 
-    def _sub_box(self, bounds, clip: bool = True) -> torch.Tensor:
+    def _sub_box(self, bounds) -> torch.Tensor:
         bounds = as_tensor(bounds, "bounds", ndim=2)
         if bounds.shape != self.bounds.shape or not (bounds[1] >= bounds[0]).all():
             raise ValueError(f"bounds must be (2, {self.bounds.shape[1]}) with lower <= upper, got {bounds.tolist()}")
-        if not clip:
-            return bounds
         return torch.stack([bounds[0].clamp(self.bounds[0], self.bounds[1]),
                             bounds[1].clamp(self.bounds[0], self.bounds[1])])
 

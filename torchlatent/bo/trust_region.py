@@ -88,10 +88,9 @@ class TrustRegion:
         self.length, self.n_success, self.n_failure = self.length_init, 0, 0
         self.n_restarts += 1
 
-    def box(self, centre, lengthscales=None, beyond: bool = False) -> torch.Tensor:
-        """(2, d) region around ``centre`` (d,), sides shaped by ``lengthscales`` (d,) (None: a cube
-        of side L), clipped to the unit cube; with ``beyond``, to the unit cube widened to reach
-        L / 2 from the centre on every side, so a centre on or beyond a face can move on."""
+    def box(self, centre, lengthscales=None) -> torch.Tensor:
+        """(2, d) region in the unit cube around ``centre`` (d,), sides shaped by ``lengthscales``
+        (d,) (None: a cube of side L)."""
         centre = as_tensor(centre, "centre", ndim=1)
         if centre.shape[0] != self.dim:
             raise ValueError(f"centre must have {self.dim} entries, got {centre.shape[0]}")
@@ -102,10 +101,7 @@ class TrustRegion:
                 raise ValueError(f"lengthscales must be {self.dim} positive numbers")
             weights = lengthscales / lengthscales.log().mean().exp()
         half = 0.5 * self.length * weights
-        low, high = torch.zeros(self.dim, dtype=DTYPE), torch.ones(self.dim, dtype=DTYPE)
-        if beyond:
-            low, high = torch.minimum(low, centre - 0.5 * self.length), torch.maximum(high, centre + 0.5 * self.length)
-        return torch.stack([torch.maximum(centre - half, low), torch.minimum(centre + half, high)])
+        return torch.stack([(centre - half).clamp(0.0, 1.0), (centre + half).clamp(0.0, 1.0)])
 
     def state_dict(self) -> dict:
         """Settings and counters; :meth:`from_state_dict` rebuilds the same region."""

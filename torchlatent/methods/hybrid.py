@@ -139,8 +139,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_margin": Option(0.0, "full-space domain beyond the demos' box, in box widths", low=0.0),
         "full_expand": Option(0.0, "full-space domain: a face the incumbent lies on moves out by this many "
                                    "demo-box widths (0: a fixed domain)", low=0.0),
-        "full_beyond": Option(False, "the full-space trust region may reach beyond the domain by half its side "
-                                     "(false: it is clipped to the domain)"),
         "full_length_init": Option(0.4, "first side of the full-space trust region", low=0.5**7, high=1.6),
         "full_failure_tolerance": Option(4, "failures before the full-space trust region halves", low=1),
         "full_refit_every": Option(1, "full-space surrogate hyperparameters fitted afresh every k observations "
@@ -148,13 +146,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_kernel": Option("ard", "full-space surrogate kernel: SE-ARD on the weights, or that plus a term on "
                                      "their projections onto the demos' latent_dim principal directions (subspace)",
                               choices=FULL_KERNELS, before="ard"),
-        "full_acquisition": Option("ucb", "full-space acquisition in its trust region: UCB (kappa) or log expected "
-                                          "improvement (runs from scratch)", choices=("ucb", "logei")),
-        "full_coordinates": Option("weights", "full-space search points: each weight in demo units, or the "
-                                              "demos' principal axes in units of their spread",
-                                   choices=("weights", "principal")),
-        "full_demos": Option(False, "the full-space surrogate also observes the demos at their recorded rewards "
-                                    "(runs from scratch)"),
         "full_fit_maxiter": Option(100, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
                                         "convergence)", low=0, before=0),
         "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
@@ -177,7 +168,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.full_mean = W.mean(0)
         std = W.std(0) if W.shape[0] > 1 else torch.ones(W.shape[1], dtype=DTYPE)
         self.full_scale = std.clamp_min(1e-6 * float(std.max().clamp_min(1e-12)))
-        self.full_axes, self.full_axis_scale = self._full_axes()
         self.stage = "latent"
         self.n_stall = 0  # consecutive told search batches without improvement
         self.n_stalls = 0  # stalls so far (hand-overs or growths)
@@ -238,42 +228,14 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             self.region = TrustRegion(self.dim, failure_tolerance=self.options["failure_tolerance"])
 
     # ------------------------------------------------------------------ the full weight space
-    def _full_axes(self) -> tuple[torch.Tensor | None, torch.Tensor | None]:
-        """``full_coordinates="principal"``: the axes (D, D) of the full stage in demo units, the
-        demos' principal directions then their orthogonal complement, and each axis's scale (D,):
-        the demos' standard deviation along it (the complement: the median of those); else None."""
-        if self.options["full_coordinates"] == "weights":
-            return None, None
-        Y = (self.demo_weights - self.full_mean) / self.full_scale
-        D = Y.shape[1]
-        _, S, Vh = torch.linalg.svd(Y, full_matrices=False)
-        keep = S > 1e-9 * S.max().clamp_min(1e-300)
-        principal, spread = Vh[keep].T, S[keep] / max(Y.shape[0] - 1, 1) ** 0.5
-        Q, _ = torch.linalg.qr(torch.cat([principal, torch.eye(D, dtype=DTYPE)], 1))
-        axes = torch.cat([principal, Q[:, principal.shape[1]:D]], 1)
-        scale = torch.cat([spread, spread.median().expand(D - principal.shape[1])]) if keep.any() else \
-            torch.ones(D, dtype=DTYPE)
-        return axes.contiguous(), scale.clamp_min(1e-9)
-
     def full_points(self, W: torch.Tensor) -> torch.Tensor:
-        """Search points (M, D) of the full stage: weights W (M, D) in demo units (along the
-        demos' principal axes in units of their spread, ``full_coordinates="principal"``)."""
-        Y = (W - self.full_mean) / self.full_scale
-        return Y if self.full_axes is None else Y @ self.full_axes / self.full_axis_scale
-
-    def full_weights(self, P: torch.Tensor) -> torch.Tensor:
-        """Weights (M, D) of search points P (M, D) of the full stage: the inverse of :meth:`full_points`."""
-        Y = P if self.full_axes is None else (P * self.full_axis_scale) @ self.full_axes.T
-        return self.full_mean + self.full_scale * Y
+        """Search points (M, D) of the full stage: weights W (M, D) in demo units."""
+        return (W - self.full_mean) / self.full_scale
 
     def _demo_box(self) -> torch.Tensor:
-        """(2, D) lower and upper corner of the demos' box in search points (principal axes: at
-        least one scale either side, which the complement's zero spread needs)."""
+        """(2, D) lower and upper corner of the demos' box in demo units."""
         U = self.full_points(self.demo_weights)
-        low, high = U.min(0).values, U.max(0).values
-        if self.full_axes is not None:
-            low, high = low.clamp_max(-1.0), high.clamp_min(1.0)
-        return torch.stack([low, high])
+        return torch.stack([U.min(0).values, U.max(0).values])
 
     def _demo_subspace(self) -> torch.Tensor:
         """(D, k) the demos' k = ``latent_dim`` principal directions in demo units, each divided by
@@ -299,10 +261,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                     "fit_maxiter": o["full_fit_maxiter"] or None,
                     "subspace": self._demo_subspace() if o["full_kernel"] == "subspace" else None}
         if self.earlier is None:
-            self.full = BayesianOptimizer(domain, refit_every=o["full_refit_every"], acquisition=o["full_acquisition"],
-                                          **settings)
-            if o["full_demos"]:
-                self.full.observe(self.full_points(self.demo_weights), self.target(self.demo_rewards))
+            self.full = BayesianOptimizer(domain, refit_every=o["full_refit_every"], **settings)
         else:
             e = self.earlier
             self.full = ContextualOptimizer(domain, e.context, e.context_scale, **settings)
@@ -327,14 +286,11 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             self.n_expansions += 1
 
     def _full_box(self) -> torch.Tensor:
-        """(2, D) trust region of the full stage around the incumbent, in demo units: inside the
-        domain, or (``full_beyond``) up to half the region's side beyond it."""
+        """(2, D) trust region of the full stage around the incumbent, in demo units."""
         low, width = self.full.bounds[0], self.full.bounds[1] - self.full.bounds[0]
-        incumbent = (self.full_points(self.obs_W[self.obs_R.argmax()][None])[0] - low) / width
-        inside = not self.options["full_beyond"]
+        incumbent = self.full_points(self.obs_W[self.obs_R.argmax()][None])[0]
         model = self.full.model or self.full.fit()
-        centre = incumbent.clamp(0, 1) if inside else incumbent
-        return low + width * self.full_region.box(centre, lengthscales_of(model), beyond=not inside)
+        return low + width * self.full_region.box(((incumbent - low) / width).clamp(0, 1), lengthscales_of(model))
 
     # ------------------------------------------------------------------ protocol
     def ask_limit(self) -> int | None:
@@ -363,9 +319,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         if self.stage == "latent":
             return super()._propose(n, pending)
         waiting = [self.full_points(p.weights[None])[0] for p in pending]
-        points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box(),
-                                   clip=not self.options["full_beyond"])
-        weights = self.full_weights(points)
+        points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
+        weights = self.full_mean + self.full_scale * points
         if self.options["design"] == "portfolio":  # the latent arm keeps every observation
             for i, w in enumerate(weights):
                 self.pending_points[self.n_proposed + i] = self.points_of(w[None])[0]
