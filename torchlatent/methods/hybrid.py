@@ -146,8 +146,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_kernel": Option("ard", "full-space surrogate kernel: SE-ARD on the weights, or that plus a term on "
                                      "their projections onto the demos' latent_dim principal directions (subspace)",
                               choices=FULL_KERNELS, before="ard"),
-        "full_step": Option("region", "full-space proposal: UCB argmax in the trust region, or on the ray along "
-                                      "the surrogate mean's gradient (line)", choices=("region", "line")),
         "full_fit_maxiter": Option(100, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
                                         "convergence)", low=0, before=0),
         "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
@@ -294,25 +292,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         model = self.full.model or self.full.fit()
         return low + width * self.full_region.box(((incumbent - low) / width).clamp(0, 1), lengthscales_of(model))
 
-    def _line_step(self) -> torch.Tensor:
-        """(1, D) the UCB argmax on the ray from the incumbent along the surrogate mean's gradient,
-        inside the trust region."""
-        model = self.full.model or self.full.fit()
-        box = self._full_box()
-        centre = self.full_points(self.obs_W[self.obs_R.argmax()][None])[0].clamp(box[0], box[1])
-        x = centre.clone().requires_grad_(True)
-        (gradient,) = torch.autograd.grad(model.posterior(x[None]).mean.sum(), x)
-        if not torch.isfinite(gradient).all() or float(gradient.norm()) == 0.0:
-            return self.full.suggest(1, None, bounds=box)
-        d = gradient / gradient.norm()
-        with torch.no_grad():
-            room = torch.where(d > 0, (box[1] - centre) / d, torch.where(d < 0, (box[0] - centre) / d, torch.inf))
-            t = torch.linspace(0.0, float(room.min()), 257, dtype=DTYPE)[1:]
-            X = centre + t[:, None] * d
-            posterior = model.posterior(X)
-            ucb = posterior.mean.squeeze(-1) + self.options["kappa"] * posterior.variance.squeeze(-1).sqrt()
-        return X[ucb.argmax()][None].clamp(box[0], box[1])
-
     # ------------------------------------------------------------------ protocol
     def ask_limit(self) -> int | None:
         return super().ask_limit() if self.stage == "latent" else None
@@ -340,10 +319,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         if self.stage == "latent":
             return super()._propose(n, pending)
         waiting = [self.full_points(p.weights[None])[0] for p in pending]
-        if self.options["full_step"] == "line" and n == 1 and not waiting:
-            points = self._line_step()
-        else:
-            points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
+        points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
         weights = self.full_mean + self.full_scale * points
         if self.options["design"] == "portfolio":  # the latent arm keeps every observation
             for i, w in enumerate(weights):
