@@ -55,6 +55,8 @@ VARIANTS = {
     "portfolio-m0-ts-L0.8": {**THOMPSON, "full_length_init": 0.8},  # the full arm's first trust region twice as wide
     "portfolio-m0-ts-fit100": {**THOMPSON, "full_fit_maxiter": 100},  # full-arm GP fits stop at 100 L-BFGS-B iterations
     "portfolio-m0-ts-fit200": {**THOMPSON, "full_fit_maxiter": 200},
+    "portfolio-m0-ts-fit30": {**THOMPSON, "full_fit_maxiter": 30},
+    "portfolio-m0-ts-fit10": {**THOMPSON, "full_fit_maxiter": 10},
     "portfolio-m0-ts-fit100-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_expand": 0.5},
     # the full arm's kernel: SE-ARD plus a term on the demos' principal directions
     "portfolio-m0-ts-fit100-sub": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace"},
