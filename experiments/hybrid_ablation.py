@@ -62,7 +62,6 @@ VARIANTS = {
     "portfolio-m0-ts-fit100-sub": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace"},
     "portfolio-m0-ts-fit100-raw": {**THOMPSON, "full_fit_maxiter": 100, "reward_transform": "none"},
     "portfolio-m0-ts-fit100-L1.6": {**THOMPSON, "full_fit_maxiter": 100, "full_length_init": 1.6},
-    "portfolio-m0-ts-fit100-tsacq": {**THOMPSON, "full_fit_maxiter": 100, "full_acquisition": "thompson"},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",
                                         "full_expand": 0.5},
 }

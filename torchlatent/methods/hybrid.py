@@ -146,8 +146,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_kernel": Option("ard", "full-space surrogate kernel: SE-ARD on the weights, or that plus a term on "
                                      "their projections onto the demos' latent_dim principal directions (subspace)",
                               choices=FULL_KERNELS, before="ard"),
-        "full_acquisition": Option("ucb", "full-space proposal in its trust region: the UCB argmax, or a "
-                                          "Thompson sample over Sobol candidates", choices=("ucb", "thompson")),
         "full_fit_maxiter": Option(100, "L-BFGS-B iterations of a full-space surrogate fit at most (0: to "
                                         "convergence)", low=0, before=0),
         "allocation": Option("thompson", "portfolio: Thompson sampling of each arm's Beta success rate, or "
@@ -294,19 +292,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         model = self.full.model or self.full.fit()
         return low + width * self.full_region.box(((incumbent - low) / width).clamp(0, 1), lengthscales_of(model))
 
-    def _thompson_step(self, n_candidates: int = 2000) -> torch.Tensor:
-        """(1, D) the argmax of one posterior sample path over scrambled-Sobol candidates of the
-        trust region (TuRBO's Thompson sampling, Eriksson et al. 2019)."""
-        model = self.full.model or self.full.fit()
-        box = self._full_box()
-        step = self.seed + self.full.train_X.shape[0]
-        sobol = torch.quasirandom.SobolEngine(box.shape[1], scramble=True, seed=step)
-        X = box[0] + (box[1] - box[0]) * sobol.draw(n_candidates, dtype=DTYPE)
-        with torch.no_grad(), torch.random.fork_rng():
-            torch.manual_seed(step)
-            sample = model.posterior(X).rsample().reshape(-1)
-        return X[sample.argmax()][None]
-
     # ------------------------------------------------------------------ protocol
     def ask_limit(self) -> int | None:
         return super().ask_limit() if self.stage == "latent" else None
@@ -334,10 +319,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         if self.stage == "latent":
             return super()._propose(n, pending)
         waiting = [self.full_points(p.weights[None])[0] for p in pending]
-        if self.options["full_acquisition"] == "thompson" and n == 1 and not waiting:
-            points = self._thompson_step()
-        else:
-            points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
+        points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
         weights = self.full_mean + self.full_scale * points
         if self.options["design"] == "portfolio":  # the latent arm keeps every observation
             for i, w in enumerate(weights):
