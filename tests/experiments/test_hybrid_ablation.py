@@ -8,12 +8,7 @@ from torchlatent import registry
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
 def test_every_variant_is_a_valid_set_of_hybrid_options(variant):
-    cls = registry()["mi-gplvm-hybrid"]
-    options = {**cls.defaults(), **VARIANTS[variant]}
-    for key, value in VARIANTS[variant].items():
-        assert key in cls.OPTIONS, f"{variant}: {key!r} is not an option of mi-gplvm-hybrid"
-        cls.OPTIONS[key].check(cls.name, key, value)
-    cls.check_ranges(options)
+    registry()["mi-gplvm-hybrid"].check_options(VARIANTS[variant])  # unknown keys, bad values, bad pairs raise
 
 
 def test_peers_are_registered_and_problems_known():
