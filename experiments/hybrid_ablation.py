@@ -64,6 +64,9 @@ VARIANTS = {
     "portfolio-m0-ts-fit100-L1.6": {**THOMPSON, "full_fit_maxiter": 100, "full_length_init": 1.6},
     # the full arm a (1+1)-ES with the 1/5th success rule instead of GP-UCB in a trust region
     "portfolio-m0-ts-es": {**THOMPSON, "full_search": "es"},
+    # the full arm quadratic-model trust-region steps in a random subspace of 6 or 8 dimensions
+    "portfolio-m0-ts-dfo6": {**THOMPSON, "full_search": "dfo", "full_dims": 6},
+    "portfolio-m0-ts-dfo8": {**THOMPSON, "full_search": "dfo", "full_dims": 8},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",
                                         "full_expand": 0.5},
 }

@@ -138,7 +138,9 @@ DESIGNS = {"handover": {"design": "handover"}, "grow": {"design": "grow"},
            "thompson": {"design": "portfolio", "allocation": "thompson"},
            "expand": {"design": "portfolio", "allocation": "switch", "full_expand": 1.0},
            "es": {"design": "handover", "full_search": "es"},
-           "thompson-es": {"design": "portfolio", "allocation": "thompson", "full_search": "es"}}
+           "thompson-es": {"design": "portfolio", "allocation": "thompson", "full_search": "es"},
+           "dfo": {"design": "handover", "full_search": "dfo", "full_dims": 3},
+           "thompson-dfo": {"design": "portfolio", "allocation": "thompson", "full_search": "dfo", "full_dims": 3}}
 
 
 def test_thompson_allocation_credits_each_arm_with_its_own_batches(setting):
@@ -301,6 +303,42 @@ def test_es_full_arm_steps_around_the_incumbent_by_the_one_fifth_rule_and_leaves
         assert math.isclose(after, sigma * math.exp(0.8 if success else -0.2)) or after == 2.0  # or a restart
 
 
+def test_dfo_full_arm_searches_a_subspace_through_the_incumbent_and_leaves_the_box(setting):
+    task, data = setting
+    method = build(data, seed=1, design="handover", stall=1, full_search="dfo", full_dims=3, full_radius_init=2.0)
+    kinds, leaving = [], 0
+    for _ in range(20):
+        [p] = method.ask()
+        if method.stage == "full":
+            search = method.full_dfo
+            expected, kind = search.ask()
+            assert torch.allclose(p.point, expected) and method.full_kinds[p.id] == kind
+            offset = p.point - search.origin
+            assert torch.allclose(search.basis @ (search.basis.T @ offset), offset)  # inside its subspace
+            low, high = method._demo_box()
+            leaving += int(((p.point < low) | (p.point > high)).any())
+            kinds.append(kind)
+        method.tell([p], [reward_of(task, data, p.weights)])
+    assert method.full is None and kinds[:6] == ["start"] * 6 and "step" in kinds and leaving >= 1
+    assert method.n_full_restarts == 0 and method.full_dfo.S.shape[0] == 1 + len(kinds)  # every rollout told
+
+
+def test_dfo_start_points_fail_without_counting_against_the_full_arm(setting):
+    task, data = setting
+    method = build(data, seed=2, design="portfolio", allocation="thompson", full_search="dfo", full_dims=3)
+    counted = []
+    for _ in range(16):
+        [p] = method.ask()
+        record = method.arm_record.clone()
+        kind = method.full_kinds.get(p.id)
+        method.tell([p], [reward_of(task, data, p.weights)])
+        if kind is not None:
+            counted.append((kind, int((method.arm_record[1] - record[1]).sum()), int(method.arm_record[1, 0] - record[1, 0])))
+    assert counted, "the full arm was never drawn"
+    for kind, changed, success in counted:
+        assert changed == (1 if kind == "step" or success else 0)
+
+
 def test_options_are_checked():
     W, R = torch.randn(10, 6, dtype=torch.float64), torch.randn(10, dtype=torch.float64)
     for options, name in [({"design": "bandit"}, "design"), ({"allocation": "ucb"}, "allocation"),
@@ -314,7 +352,8 @@ def test_options_are_checked():
                           ({"reward_transform": "sqrt"}, "reward_transform"),
                           ({"design": "grow", "explore": "residual"}, "explore"), ({"rank_k": 0.0}, "rank_k"),
                           ({"full_search": "cmaes"}, "full_search"),
-                          ({"full_step_init": 0.0}, "full_step_init")]:
+                          ({"full_step_init": 0.0}, "full_step_init"), ({"full_dims": 0}, "full_dims"),
+                          ({"full_radius_init": 0.0}, "full_radius_init")]:
         with pytest.raises(ValueError, match=name):
             make_method("mi-gplvm-hybrid", W, R, n_seed=4, latent_dim=2, **options)
 

@@ -29,6 +29,12 @@ Two searches share every observation of the run:
   With ``full_search="es"`` the full arm is a (1+1)-evolution strategy instead: u* + sigma N(0, I)
   around the incumbent u* in demo units, unbounded, sigma adapted by the 1/5th success rule
   (:class:`torchlatent.methods.step_size.OneFifthStep`, first step ``full_step_init``).
+  With ``full_search="dfo"`` it is a derivative-free trust-region search with quadratic models of
+  the raw rewards in a random ``full_dims``-dimensional affine subspace through the incumbent
+  (:class:`torchlatent.methods.subspace_dfo.SubspaceDFO`, first radius ``full_radius_init`` in
+  demo units), unbounded; when its radius collapses it restarts in a new random subspace through
+  the run's incumbent. Its start and geometry points count in the arm's record only when they
+  improve the incumbent (a failed model step counts as a failure).
 
 A search batch *succeeds* when its best reward improves the run's best R* by more than
 1e-3 |R*| (the trust region's rule). Which arm proposes is the option ``design``:
@@ -99,6 +105,7 @@ from torchlatent.methods.adaptive import AdaptiveMIGPLVM
 from torchlatent.methods.base import Proposal
 from torchlatent.methods.options import Option
 from torchlatent.methods.step_size import OneFifthStep
+from torchlatent.methods.subspace_dfo import SubspaceDFO
 from torchlatent.methods.warm_start import WarmStart
 
 DESIGNS = ("handover", "grow", "portfolio")
@@ -106,7 +113,7 @@ CONTEXT_PRIORS = ("seen", "task")
 ALLOCATIONS = ("switch", "thompson")
 REWARD_TRANSFORMS = ("auto", "none", "log")
 FULL_KERNELS = ("ard", "subspace")
-FULL_SEARCHES = ("gp", "es")
+FULL_SEARCHES = ("gp", "es", "dfo")
 ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
@@ -118,6 +125,11 @@ def seen_context_scale(contexts: torch.Tensor, context: torch.Tensor, fallback: 
     if d_max <= 0:
         return fallback.clone()
     return torch.full_like(fallback, math.e * d_max)
+
+
+def kinds_of(kinds: list[str | None], mask: torch.Tensor) -> set[str | None]:
+    """The kinds of the proposals selected by ``mask`` (n,)."""
+    return {kind for kind, chosen in zip(kinds, mask.tolist()) if chosen}
 
 
 class HybridMIGPLVM(AdaptiveMIGPLVM):
@@ -132,7 +144,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     ``full_refit_every``, ``full_fit_maxiter``, ``full_kernel`` (the full arm), ``full_prior``, ``warm_full_prior``
     (thompson: the full arm's prior failures from scratch and when warm-started),
     ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior`` (``seen`` | ``task``, warm start),
-    ``full_search`` (``gp`` | ``es``) and ``full_step_init`` (the ES's first step).
+    ``full_search`` (``gp`` | ``es`` | ``dfo``), ``full_step_init`` (the ES's first step),
+    ``full_dims`` and ``full_radius_init`` (the subspace search's dimension and first radius).
     """
 
     name = "mi-gplvm-hybrid"
@@ -142,8 +155,12 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                                       "over to the full weight space / grow a residual subspace", choices=DESIGNS),
         "stall": Option(5, "failed search batches in a row that make a stall (hand-over, growth, or a switch of "
                            "allocation: switch)", low=1),
-        "full_search": Option("gp", "the full arm: GP-UCB in a trust region (gp) or a (1+1)-ES with the 1/5th "
-                                    "success rule around the incumbent (es)", choices=FULL_SEARCHES),
+        "full_search": Option("gp", "the full arm: GP-UCB in a trust region (gp), a (1+1)-ES with the 1/5th "
+                                    "success rule around the incumbent (es), or quadratic-model trust-region "
+                                    "steps in a random subspace through it (dfo)", choices=FULL_SEARCHES),
+        "full_dims": Option(8, "full_search='dfo': the random subspace's dimension", low=1),
+        "full_radius_init": Option(1.0, "full_search='dfo': the first trust-region radius, in the demos' "
+                                        "per-weight standard deviations", low=0.0, low_open=True),
         "full_step_init": Option(0.3, "full_search='es': the first step, in the demos' per-weight standard "
                                       "deviations", low=0.0, low_open=True),
         "full_margin": Option(0.0, "full-space domain beyond the demos' box, in box widths", low=0.0),
@@ -185,6 +202,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.full: BayesianOptimizer | None = None
         self.full_region: TrustRegion | None = None
         self.full_step: OneFifthStep | None = None  # full_search="es"
+        self.full_dfo: SubspaceDFO | None = None  # full_search="dfo"
+        self.n_full_restarts = 0  # subspaces of full_search="dfo" after the first
+        self.full_kinds: dict[int, str] = {}  # full_search="dfo": pending proposal id -> start/step/geometry
         self.full_arm: set[int] = set()  # ids of pending proposals made by the full-space arm
         self.arm_record = torch.zeros(2, 2, dtype=torch.long)  # [arm, (successes, failures)], ARMS order
 
@@ -261,13 +281,16 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     @property
     def full_started(self) -> bool:
         """Whether the full arm has started (it starts the first time it is chosen)."""
-        return self.full is not None or self.full_step is not None
+        return self.full is not None or self.full_step is not None or self.full_dfo is not None
 
     def _start_full(self) -> None:
         """The full-space surrogate with every observation so far, its domain and trust region;
         or (``full_search="es"``) the evolution strategy's step."""
         if self.options["full_search"] == "es":
             self.full_step = OneFifthStep(self.options["full_step_init"])
+            return
+        if self.options["full_search"] == "dfo":
+            self._start_dfo()
             return
         low, high = self._demo_box()
         margin = self.options["full_margin"] * (high - low)
@@ -312,6 +335,25 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         model = self.full.model or self.full.fit()
         return low + width * self.full_region.box(((incumbent - low) / width).clamp(0, 1), lengthscales_of(model))
 
+    def _start_dfo(self) -> None:
+        """A subspace search through the run's incumbent; subspace j's basis is seeded by (seed, j)."""
+        best = int(self.obs_R.argmax())
+        self.full_dfo = SubspaceDFO(self.full_points(self.obs_W[best][None])[0], float(self.obs_R[best]),
+                                    dims=self.options["full_dims"], radius=self.options["full_radius_init"],
+                                    seed=self.seed * 1_000_003 + self.n_full_restarts)
+
+    def _dfo_points(self, n: int) -> list[tuple[torch.Tensor, str]]:
+        """n points of the subspace search: its next point, unless one of its proposals is still
+        pending, and then points at its radius in random subspace directions seeded by (seed, id)."""
+        search, chosen = self.full_dfo, []
+        if not self.full_arm:
+            chosen.append(search.ask())
+        while len(chosen) < n:
+            generator = torch.Generator().manual_seed(self.seed * 1_000_003 + self.n_proposed + len(chosen))
+            direction = torch.randn(search.dims, dtype=DTYPE, generator=generator)
+            chosen.append((search.point(search.centre + search.radius * direction / direction.norm()), "geometry"))
+        return chosen
+
     def _es_points(self, n: int) -> torch.Tensor:
         """(n, D) points u* + sigma N(0, I) around the incumbent u* in demo units; proposal k's
         draw is seeded by (seed, k), so it does not depend on the process or a state round trip."""
@@ -349,6 +391,10 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             return super()._propose(n, pending)
         if self.full_step is not None:
             points = self._es_points(n)
+        elif self.full_dfo is not None:
+            chosen = self._dfo_points(n)
+            points = torch.stack([u for u, _ in chosen])
+            self.full_kinds |= {self.n_proposed + i: kind for i, (_, kind) in enumerate(chosen)}
         else:
             waiting = [self.full_points(p.weights[None])[0] for p in pending]
             points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
@@ -384,11 +430,21 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             self.full_step.update(improves(best_before, rewards[mine]))
             if self.full_step.expired:
                 self.full_step.restart()
+        kinds = [self.full_kinds.pop(p.id, None) for p in proposals]
+        if self.full_dfo is not None:
+            for p, reward, kind in zip(proposals, rewards, kinds):
+                if kind is not None:
+                    self.full_dfo.tell(self.full_points(p.weights[None])[0], float(reward))
+            if self.full_dfo.expired:
+                self.n_full_restarts += 1
+                self._start_dfo()
         if best_before is None or not searched.any():
             return
         for arm, made in enumerate((searched & ~by_full, mine)):
             if made.any():
-                self.arm_record[arm, 0 if improves(best_before, rewards[made]) else 1] += 1
+                success = improves(best_before, rewards[made])
+                if success or arm == 0 or self.full_dfo is None or "step" in kinds_of(kinds, made):
+                    self.arm_record[arm, 0 if success else 1] += 1
         if self._thompson:
             return
         improved = improves(best_before, rewards[searched])
@@ -421,6 +477,10 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             state["full_region"] = self.full_region.state_dict()
         if self.full_step is not None:
             state["full_step"] = self.full_step.state_dict()
+        if self.full_dfo is not None:
+            state["full_dfo"] = self.full_dfo.state_dict()
+            state["n_full_restarts"] = self.n_full_restarts
+            state["full_kinds"] = dict(self.full_kinds)
         return state
 
     def _load_state(self, state: dict) -> None:
@@ -433,3 +493,6 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.full = optimizer_from_state_dict(state["full"]) if "full" in state else None
         self.full_region = TrustRegion.from_state_dict(state["full_region"]) if "full" in state else None
         self.full_step = OneFifthStep.from_state_dict(state["full_step"]) if "full_step" in state else None
+        self.full_dfo = SubspaceDFO.from_state_dict(state["full_dfo"]) if "full_dfo" in state else None
+        self.n_full_restarts = int(state.get("n_full_restarts", 0))
+        self.full_kinds = {int(i): str(kind) for i, kind in state.get("full_kinds", {}).items()}

@@ -1,0 +1,115 @@
+"""The quadratic-model trust-region search in a random subspace: model, step, search, state."""
+
+import pytest
+import torch
+
+from torchlatent.methods.subspace_dfo import SubspaceDFO, quadratic_model, trust_region_step
+
+DT = torch.float64
+
+
+def quadratic(Y, c, g, H):
+    return c + Y @ g + 0.5 * ((Y @ H) * Y).sum(1)
+
+
+def test_enough_points_recover_any_quadratic_exactly():
+    k = 3
+    g0 = torch.Generator().manual_seed(0)
+    c, g, A = torch.tensor(0.7, dtype=DT), torch.randn(k, generator=g0, dtype=DT), torch.randn(k, k, generator=g0, dtype=DT)
+    H = A + A.T
+    for m in (10, 14):  # p = 10 interpolates, more fits by least squares
+        Y = torch.randn(m, k, generator=g0, dtype=DT)
+        c_, g_, H_ = quadratic_model(Y, quadratic(Y, c, g, H))
+        assert torch.allclose(c_, c) and torch.allclose(g_, g) and torch.allclose(H_, H)
+
+
+def test_the_start_points_give_the_least_frobenius_norm_model_a_diagonal_hessian():
+    k = 4
+    E = torch.eye(k, dtype=DT)
+    Y = torch.cat([torch.zeros(1, k, dtype=DT), E, -E])
+    H = torch.diag(torch.tensor([1.0, -2.0, 3.0, 0.5], dtype=DT))
+    g = torch.tensor([0.1, 0.2, -0.3, 0.4], dtype=DT)
+    c_, g_, H_ = quadratic_model(Y, quadratic(Y, 0.0, g, H))
+    assert torch.allclose(g_, g) and torch.allclose(H_, H) and abs(float(c_)) < 1e-12
+
+
+def test_fewer_points_interpolate_with_the_least_frobenius_norm():
+    Y = torch.randn(6, 3, generator=torch.Generator().manual_seed(1), dtype=DT)
+    f = torch.randn(6, generator=torch.Generator().manual_seed(2), dtype=DT)
+    c, g, H = quadratic_model(Y, f)
+    assert torch.allclose(quadratic(Y, c, g, H), f)
+    rows, cols = torch.triu_indices(3, 3)  # no other interpolant has a smaller ||H||_F: perturb along the null space
+    basis = torch.cat([torch.ones(6, 1, dtype=DT), Y, Y[:, rows] * Y[:, cols] * torch.where(rows == cols, 0.5, 1.0)], 1)
+    null = torch.linalg.svd(basis)[2][6:]
+    for direction in null:
+        H2 = H.clone()
+        H2[rows, cols] += 1e-2 * direction[4:]
+        H2 = torch.triu(H2) + torch.triu(H2, 1).T
+        assert torch.linalg.matrix_norm(H2) >= torch.linalg.matrix_norm(H) - 1e-9
+
+
+def test_trust_region_step_is_the_newton_step_inside_and_the_best_point_of_the_ball_otherwise():
+    H = torch.diag(torch.tensor([2.0, 4.0], dtype=DT))
+    g = torch.tensor([1.0, -2.0], dtype=DT)
+    assert torch.allclose(trust_region_step(g, H, 10.0), torch.tensor([-0.5, 0.5], dtype=DT))
+    assert torch.allclose(trust_region_step(g, torch.zeros(2, 2, dtype=DT), 1.0), -g / g.norm())
+    generator = torch.Generator().manual_seed(3)
+    for _ in range(5):
+        A = torch.randn(3, 3, generator=generator, dtype=DT)
+        H, g = A + A.T, torch.randn(3, generator=generator, dtype=DT)
+        s = trust_region_step(g, H, 0.7)
+        value = lambda x: x @ g + 0.5 * ((x @ H) * x).sum(-1)
+        samples = torch.randn(20000, 3, generator=generator, dtype=DT)
+        samples = 0.7 * samples / samples.norm(dim=1, keepdim=True) * torch.rand(20000, 1, generator=generator, dtype=DT) ** (1 / 3)
+        assert float(s.norm()) <= 0.7 + 1e-9 and float(value(s)) <= float(value(samples).min()) + 1e-9
+
+
+def test_it_finds_the_maximum_of_a_low_rank_quadratic_in_many_dimensions():
+    D = 20
+    generator = torch.Generator().manual_seed(4)
+    A, b = torch.randn(3, D, generator=generator, dtype=DT), torch.randn(3, generator=generator, dtype=DT)
+    reward = lambda x: -float((A @ x - b).square().sum())
+    x0 = torch.zeros(D, dtype=DT)
+    search = SubspaceDFO(x0, reward(x0), dims=5, radius=0.5, seed=0)
+    kinds = []
+    for _ in range(40):
+        x, kind = search.ask()
+        kinds.append(kind)
+        search.tell(x, reward(x))
+    assert kinds[:10] == ["start"] * 10 and -float(search.R.max()) < 1e-8 * -reward(x0)
+
+
+def test_state_round_trip_continues_exactly_and_points_stay_in_the_subspace():
+    D = 8
+    reward = lambda x: -float((x[:3] - 1).square().sum())
+    x0 = torch.zeros(D, dtype=DT)
+    search = SubspaceDFO(x0, reward(x0), dims=4, radius=0.3, seed=5)
+    for _ in range(12):
+        x, _ = search.ask()
+        search.tell(x, reward(x))
+    copy = SubspaceDFO.from_state_dict(search.state_dict())
+    for _ in range(5):
+        (x, kind), (y, kind2) = search.ask(), copy.ask()
+        assert torch.equal(x, y) and kind == kind2
+        assert torch.allclose(search.point(search.coordinates(x)), x)
+        search.tell(x, reward(x))
+        copy.tell(y, reward(y))
+
+
+def test_a_collapsed_radius_expires():
+    search = SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=2, radius=1.0, radius_min=0.2)
+    for _ in range(30):  # a flat reward: every step fails and the radius halves
+        x, _ = search.ask()
+        search.tell(x, 0.0)
+        if search.expired:
+            break
+    assert search.expired and search.radius < 0.2
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="dims"):
+        SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=0)
+    with pytest.raises(ValueError, match="radius"):
+        SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, radius=0.0)
+    with pytest.raises(ValueError, match="centre"):
+        SubspaceDFO(torch.zeros(3, 2, dtype=DT), 0.0)
