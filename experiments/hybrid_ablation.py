@@ -67,6 +67,8 @@ VARIANTS = {
     # the full arm quadratic-model trust-region steps in a random subspace of 6 or 8 dimensions
     "portfolio-m0-ts-dfo6": {**THOMPSON, "full_search": "dfo", "full_dims": 6},
     "portfolio-m0-ts-dfo8": {**THOMPSON, "full_search": "dfo", "full_dims": 8},
+    "handover-dfo6-s2": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 6},
+    "handover-dfo6-s5": {"design": "handover", "stall": 5, "full_search": "dfo", "full_dims": 6},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",
                                         "full_expand": 0.5},
 }

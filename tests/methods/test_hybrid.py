@@ -333,7 +333,8 @@ def test_dfo_start_points_fail_without_counting_against_the_full_arm(setting):
         kind = method.full_kinds.get(p.id)
         method.tell([p], [reward_of(task, data, p.weights)])
         if kind is not None:
-            counted.append((kind, int((method.arm_record[1] - record[1]).sum()), int(method.arm_record[1, 0] - record[1, 0])))
+            change = method.arm_record[1] - record[1]
+            counted.append((kind, int(change.sum()), int(change[0])))
     assert counted, "the full arm was never drawn"
     for kind, changed, success in counted:
         assert changed == (1 if kind == "step" or success else 0)

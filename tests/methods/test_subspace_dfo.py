@@ -15,7 +15,8 @@ def quadratic(Y, c, g, H):
 def test_enough_points_recover_any_quadratic_exactly():
     k = 3
     g0 = torch.Generator().manual_seed(0)
-    c, g, A = torch.tensor(0.7, dtype=DT), torch.randn(k, generator=g0, dtype=DT), torch.randn(k, k, generator=g0, dtype=DT)
+    c, g = torch.tensor(0.7, dtype=DT), torch.randn(k, generator=g0, dtype=DT)
+    A = torch.randn(k, k, generator=g0, dtype=DT)
     H = A + A.T
     for m in (10, 14):  # p = 10 interpolates, more fits by least squares
         Y = torch.randn(m, k, generator=g0, dtype=DT)
@@ -58,10 +59,11 @@ def test_trust_region_step_is_the_newton_step_inside_and_the_best_point_of_the_b
         A = torch.randn(3, 3, generator=generator, dtype=DT)
         H, g = A + A.T, torch.randn(3, generator=generator, dtype=DT)
         s = trust_region_step(g, H, 0.7)
-        value = lambda x: x @ g + 0.5 * ((x @ H) * x).sum(-1)
-        samples = torch.randn(20000, 3, generator=generator, dtype=DT)
-        samples = 0.7 * samples / samples.norm(dim=1, keepdim=True) * torch.rand(20000, 1, generator=generator, dtype=DT) ** (1 / 3)
-        assert float(s.norm()) <= 0.7 + 1e-9 and float(value(s)) <= float(value(samples).min()) + 1e-9
+        directions = torch.randn(20000, 3, generator=generator, dtype=DT)
+        radii = 0.7 * torch.rand(20000, 1, generator=generator, dtype=DT) ** (1 / 3)
+        samples = radii * directions / directions.norm(dim=1, keepdim=True)  # uniform in the ball
+        assert float(s.norm()) <= 0.7 + 1e-9
+        assert float(quadratic(s[None], 0.0, g, H)[0]) <= float(quadratic(samples, 0.0, g, H).min()) + 1e-9
 
 
 def test_it_finds_the_maximum_of_a_low_rank_quadratic_in_many_dimensions():
