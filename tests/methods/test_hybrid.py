@@ -34,7 +34,9 @@ def build(data, seed=0, **options):
 def test_registered_with_the_adaptive_options_and_its_own():
     cls = registry()["mi-gplvm-hybrid"]
     assert cls is HybridMIGPLVM and set(registry()["mi-gplvm-adaptive"].OPTIONS) < set(cls.OPTIONS)
-    assert cls.defaults()["design"] == "portfolio" and cls.defaults()["allocation"] == "thompson"
+    assert cls.defaults()["design"] == "handover" and cls.defaults()["stall"] == 2
+    assert cls.defaults()["full_search"] == "dfo" and cls.defaults()["full_dims"] == 6
+    assert cls.defaults()["allocation"] == "thompson"
     assert cls.defaults()["reward_transform"] == "auto" and cls.defaults()["full_fit_maxiter"] == 100
     assert cls.defaults()["full_kernel"] == "ard"
     assert cls.defaults()["full_prior"] == 0 and cls.defaults()["warm_full_prior"] == 10
@@ -64,7 +66,7 @@ def _decoded(method, proposal) -> bool:
 
 def test_proposals_leave_the_latent_box_only_after_the_hand_over(setting):
     task, data = setting
-    method = build(data, seed=1, design="handover", stall=2)
+    method = build(data, seed=1, design="handover", stall=2, full_search="gp")
     stages = []
     for _ in range(16):
         [p] = method.ask()
@@ -115,7 +117,7 @@ def test_grow_adds_residual_coordinates_at_each_stall(setting):
 
 def test_portfolio_switches_arms_at_each_stall_and_both_keep_every_observation(setting):
     task, data = setting
-    method = build(data, seed=1, design="portfolio", allocation="switch", stall=1)
+    method = build(data, seed=1, design="portfolio", allocation="switch", stall=1, full_search="gp")
     drive(method, task, data, 4)
     stages = []
     for reward in [-10.0, -10.0, -10.0, -1e-9, -10.0]:
@@ -145,7 +147,7 @@ DESIGNS = {"handover": {"design": "handover"}, "grow": {"design": "grow"},
 
 def test_thompson_allocation_credits_each_arm_with_its_own_batches(setting):
     task, data = setting
-    method = build(data, seed=2, design="portfolio", allocation="thompson")
+    method = build(data, seed=2, design="portfolio", allocation="thompson", full_search="gp")
     drive(method, task, data, 4)
     assert method.arm_record.sum() == 0  # seed trials credit no arm
     arms = []
@@ -206,7 +208,7 @@ def test_same_seed_same_proposals_across_processes(design):
 
 def test_the_full_domain_grows_only_at_the_faces_the_incumbent_lies_on(setting):
     task, data = setting
-    method = build(data, seed=1, design="handover", stall=1, full_expand=0.5)
+    method = build(data, seed=1, design="handover", stall=1, full_expand=0.5, full_search="gp")
     drive(method, task, data, 5)
     method._start_full()
     low, high = method.full.bounds.clone()
@@ -232,7 +234,7 @@ def test_full_proposals_leave_the_demo_box_only_with_full_expand(setting):
     task, data = setting
     outside = {}
     for expand in (0.0, 1.0):
-        method = build(data, seed=1, design="handover", stall=1, full_expand=expand)
+        method = build(data, seed=1, design="handover", stall=1, full_expand=expand, full_search="gp")
         drive(method, task, data, 6)
         if method.full is None:
             method._start_full()
@@ -270,7 +272,7 @@ def test_warm_full_prior_replaces_full_prior_only_when_warm_started(setting, war
     task, data = setting
     arms = {}
     for full_prior, warm_full_prior in ((0, 1000), (1000, 0)):
-        method = build(data, seed=2, full_prior=full_prior, warm_full_prior=warm_full_prior)
+        method = build(data, seed=2, design="portfolio", full_prior=full_prior, warm_full_prior=warm_full_prior)
         if warm:
             method.warm_start(_earlier(data, task))
         arms[full_prior] = _arms_after_failures(method, task, data)
@@ -370,7 +372,7 @@ def test_full_fit_maxiter_reaches_the_full_arm_from_scratch_and_warm_started(set
 def _handed_over(data, task, earlier, **options):
     """A hand-over run (warm-started from ``earlier`` unless None), stopped at the hand-over
     (at most 10 executions in), before the full arm's first fit."""
-    method = build(data, design="handover", stall=1, **options)
+    method = build(data, design="handover", stall=1, **{"full_search": "gp", **options})
     if earlier is not None:
         method.warm_start(earlier)
     for _ in range(10):
@@ -399,10 +401,11 @@ def test_full_kernel_subspace_gives_the_full_arm_the_demos_principal_directions(
 
 def test_options_stored_before_they_existed_take_the_values_the_run_began_with():
     cls = registry()["mi-gplvm-hybrid"]
-    new = ("full_fit_maxiter", "warm_full_prior", "full_kernel")
+    new = ("full_fit_maxiter", "warm_full_prior", "full_kernel", "full_search")
     old = {k: v for k, v in cls.defaults().items() if k not in new}
     assert cls.stored_options({**old, "full_prior": 3}) == {**old, "full_prior": 3, "full_fit_maxiter": 0,
-                                                            "warm_full_prior": 3, "full_kernel": "ard"}
+                                                            "warm_full_prior": 3, "full_kernel": "ard",
+                                                            "full_search": "gp"}
     assert cls.stored_options(cls.defaults()) == cls.defaults()
 
 
@@ -429,7 +432,7 @@ def _earlier(data, task, n=6):
 def test_warm_start_uses_earlier_runs_through_the_hand_over(setting, prior, design):
     task, data = setting
     earlier = _earlier(data, task)
-    method = build(data, seed=0, stall=1, context_prior=prior, design=design)
+    method = build(data, seed=0, stall=1, context_prior=prior, design=design, full_search="gp")
     method.warm_start(earlier)
     expected = torch.full((2,), 2.718281828459045 * 0.03) if prior == "seen" else earlier.context_scale
     assert torch.allclose(method.earlier.context_scale, expected.to(torch.float64))
@@ -440,12 +443,25 @@ def test_warm_start_uses_earlier_runs_through_the_hand_over(setting, prior, desi
     assert method.n_stalls >= 1 if design == "handover" else method.arm_record.sum() >= 1
 
 
+def test_warm_started_default_hands_over_to_the_subspace_search_at_the_runs_incumbent(setting):
+    task, data = setting
+    method = build(data, seed=0, stall=1)
+    method.warm_start(_earlier(data, task))
+    for _ in range(12):
+        drive(method, task, data, 1)
+        if method.full_dfo is not None:
+            break
+    assert method.stage == "full" and method.full is None and method.n_full_restarts == 0
+    best = method.full_points(method.obs_W[method.obs_R.argmax()][None])[0]
+    assert torch.allclose(method.full_dfo.origin, best) and float(method.full_dfo.R[0]) == float(method.obs_R.max())
+
+
 @pytest.mark.parametrize("chosen, scratch, warm", [("auto", "log", "none"), ("log", "log", "log"),
                                                    ("none", "none", "none")])
 def test_reward_transform_auto_is_log_from_scratch_and_raw_when_warm_started(setting, chosen, scratch, warm):
     task, data = setting
     earlier = _earlier(data, task)
-    cold, hot = (build(data, seed=0, stall=1, reward_transform=chosen) for _ in range(2))
+    cold, hot = (build(data, seed=0, stall=1, reward_transform=chosen, full_search="gp") for _ in range(2))
     hot.warm_start(earlier)
     assert (cold.reward_transform(), hot.reward_transform()) == (scratch, warm)
     R = earlier.rewards

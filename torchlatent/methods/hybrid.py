@@ -8,38 +8,41 @@ Two searches share every observation of the run:
   while the rank-weighted refits pull the manifold toward the good ones;
 - the **full arm** searches the full weight space around the incumbent. Search points are the
   weights in demo units, u = (w - mean_w) / s_w (s_w: the demos' per-weight standard deviations,
-  the diagonal of the ProMP covariance), on the demos' box widened by ``full_margin`` of its width
-  on each side. A GP-UCB surrogate (:class:`torchlatent.bo.BayesianOptimizer`) over u is fitted to
-  *every* observation (the latent arm's rollouts enter at their executed weights), and UCB is
-  maximised in a TuRBO trust region (Eriksson et al., NeurIPS 2019;
-  :class:`torchlatent.bo.trust_region.TrustRegion`) centred at the incumbent, of side
-  ``full_length_init`` (unit-cube units of the domain) shaped by the GP's ARD lengthscales,
-  halved after ``full_failure_tolerance`` failures, doubled after 3 successes, restarted at the
-  incumbent (data kept) when it shrinks below L_min. It starts the first time it is chosen.
-  With ``full_expand`` > 0 the domain is not a cage either: after every told batch, each face of
-  the domain that the incumbent lies on (within 1e-3 of the domain's width) moves out by
-  ``full_expand`` widths of the demos' box (at least to the incumbent), and the surrogate is
-  refitted on the larger box. This is volume expansion of the search space (Shahriari et al.,
-  "Unbounded Bayesian optimization via regularization", AISTATS 2016; Ha et al., "Bayesian
-  optimization with unknown search space", NeurIPS 2019), triggered only along the coordinates
-  where the best motion so far presses against the box, so that a target beyond every demo
-  can be followed while the rest of the box stays as it was. With ``full_kernel="subspace"`` the
-  surrogate's kernel is SE-ARD plus a term on the weights' projections onto the demos'
-  ``latent_dim`` principal directions (:func:`torchlatent.bo.kernels.subspace_kernel`).
-  With ``full_search="es"`` the full arm is a (1+1)-evolution strategy instead: u* + sigma N(0, I)
-  around the incumbent u* in demo units, unbounded, sigma adapted by the 1/5th success rule
-  (:class:`torchlatent.methods.step_size.OneFifthStep`, first step ``full_step_init``).
-  With ``full_search="dfo"`` it is a derivative-free trust-region search with quadratic models of
-  the raw rewards in a random ``full_dims``-dimensional affine subspace through the incumbent
-  (:class:`torchlatent.methods.subspace_dfo.SubspaceDFO`, first radius ``full_radius_init`` in
-  demo units), unbounded; when its radius collapses it restarts in a new random subspace through
-  the run's incumbent. Its start and geometry points count in the arm's record only when they
-  improve the incumbent (a failed model step counts as a failure).
+  the diagonal of the ProMP covariance). It starts the first time it is chosen. ``full_search``:
+
+  - ``dfo`` (default): derivative-free trust-region steps with quadratic models of the raw
+    rewards in a random ``full_dims``-dimensional affine subspace through the incumbent
+    (:class:`torchlatent.methods.subspace_dfo.SubspaceDFO`: 2 ``full_dims`` start points at
+    radius ``full_radius_init`` in demo units, then model steps), unbounded, so the demos' box is
+    no cage; when its radius collapses it restarts in a new random subspace through the run's
+    incumbent. Its start and geometry points count in the arm's record only when they improve
+    the incumbent (a failed model step counts as a failure).
+  - ``gp``: a GP-UCB surrogate (:class:`torchlatent.bo.BayesianOptimizer`) over u on the demos'
+    box widened by ``full_margin`` of its width on each side, fitted to *every* observation (the
+    latent arm's rollouts enter at their executed weights), UCB maximised in a TuRBO trust region
+    (Eriksson et al., NeurIPS 2019; :class:`torchlatent.bo.trust_region.TrustRegion`) centred at
+    the incumbent, of side ``full_length_init`` (unit-cube units of the domain) shaped by the GP's
+    ARD lengthscales, halved after ``full_failure_tolerance`` failures, doubled after 3
+    successes, restarted at the incumbent (data kept) when it shrinks below L_min. With
+    ``full_expand`` > 0 the domain is not a cage either: after every told batch, each face of the
+    domain that the incumbent lies on (within 1e-3 of the domain's width) moves out by
+    ``full_expand`` widths of the demos' box (at least to the incumbent), and the surrogate is
+    refitted on the larger box (volume expansion: Shahriari et al., "Unbounded Bayesian
+    optimization via regularization", AISTATS 2016; Ha et al., "Bayesian optimization with
+    unknown search space", NeurIPS 2019). With ``full_kernel="subspace"`` the surrogate's kernel
+    is SE-ARD plus a term on the weights' projections onto the demos' ``latent_dim`` principal
+    directions (:func:`torchlatent.bo.kernels.subspace_kernel`).
+  - ``es``: a (1+1)-evolution strategy, u* + sigma N(0, I) around the incumbent u*, unbounded,
+    sigma adapted by the 1/5th success rule (:class:`torchlatent.methods.step_size.OneFifthStep`,
+    first step ``full_step_init``).
 
 A search batch *succeeds* when its best reward improves the run's best R* by more than
 1e-3 |R*| (the trust region's rule). Which arm proposes is the option ``design``:
 
-``portfolio`` (default): both arms stay for the whole run. ``allocation: thompson`` (default)
+``handover`` (default): the latent arm alone until ``stall`` (2) consecutive search batches fail
+(a *stall*), then the full arm alone for the rest of the run.
+
+``portfolio``: both arms stay for the whole run. ``allocation: thompson`` (default)
 draws each arm's success probability from Beta(1 + successes, 1 + failures) of its own search
 batches and lets the larger draw propose (Thompson sampling of a two-armed Bernoulli bandit:
 Thompson, Biometrika 1933; Chapelle & Li, NeurIPS 2011), so the executions flow to the arm that
@@ -51,9 +54,6 @@ rollouts are evidence that the demos' manifold holds good motions nearby, so the
 refines the carried-over incumbent and the full arm joins once the latent arm keeps failing.
 ``allocation: switch`` is win-stay, lose-shift (Robbins, Bull. AMS 1952): the arm keeps
 proposing until ``stall`` of its batches in a row fail, then the other arm takes over.
-
-``handover``: the latent arm alone until ``stall`` consecutive search batches fail (a *stall*),
-then the full arm alone for the rest of the run.
 
 ``grow``: a growing subspace (BAxUS, Papenmeier, Nardi & Poloczek, NeurIPS 2022: start in a
 low-dimensional embedding and add dimensions as the search stalls, the observations carried into
@@ -151,14 +151,15 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     name = "mi-gplvm-hybrid"
     OPTIONS = {
         **AdaptiveMIGPLVM.OPTIONS,
-        "design": Option("portfolio", "latent and full-space arms side by side (portfolio), or at a stall hand "
+        "design": Option("handover", "latent and full-space arms side by side (portfolio), or at a stall hand "
                                       "over to the full weight space / grow a residual subspace", choices=DESIGNS),
-        "stall": Option(5, "failed search batches in a row that make a stall (hand-over, growth, or a switch of "
+        "stall": Option(2, "failed search batches in a row that make a stall (hand-over, growth, or a switch of "
                            "allocation: switch)", low=1),
-        "full_search": Option("gp", "the full arm: GP-UCB in a trust region (gp), a (1+1)-ES with the 1/5th "
+        "full_search": Option("dfo", "the full arm: GP-UCB in a trust region (gp), a (1+1)-ES with the 1/5th "
                                     "success rule around the incumbent (es), or quadratic-model trust-region "
-                                    "steps in a random subspace through it (dfo)", choices=FULL_SEARCHES),
-        "full_dims": Option(8, "full_search='dfo': the random subspace's dimension", low=1),
+                                    "steps in a random subspace through it (dfo)", choices=FULL_SEARCHES,
+                              before="gp"),
+        "full_dims": Option(6, "full_search='dfo': the random subspace's dimension", low=1),
         "full_radius_init": Option(1.0, "full_search='dfo': the first trust-region radius, in the demos' "
                                         "per-weight standard deviations", low=0.0, low_open=True),
         "full_step_init": Option(0.3, "full_search='es': the first step, in the demos' per-weight standard "
