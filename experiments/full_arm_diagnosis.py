@@ -4,6 +4,7 @@ around the incumbent, and what a random local search without a surrogate reaches
     python experiments/full_arm_diagnosis.py ranking [--problem RT] [--seeds 100-103]
     python experiments/full_arm_diagnosis.py es [--problem RT] [--seeds 100-111] [--sigma 0.3]
         [--out experiments/results/full_arm_diagnosis.jsonl]
+    python experiments/full_arm_diagnosis.py dfo [--problem RT] [--seeds 100-111] [--dims 6] [--radius 1.0]
 
 ``ranking`` runs mi-gplvm-hybrid (defaults) and, after n = 25, 40 and 55 executions, fits the full
 arm's surrogate as the method does (SE-ARD GP over the weights in demo units on the demos' box,
@@ -15,7 +16,12 @@ of the surrogate's posterior mean with their true -log(-R): 1 ranks them perfect
 ``es`` is a (1+1)-evolution strategy with the 1/5th success rule (Rechenberg 1973: the step
 grows by exp(0.8) on a success and shrinks by exp(-0.2) on a failure, which holds it where one
 step in five succeeds) in the same demo units, from the best of n_seed demos drawn at random, for
-the problem's budget: a local search with a step-size rule and no surrogate. Each run appends one
+the problem's budget: a local search with a step-size rule and no surrogate.
+
+``dfo`` is the subspace search of ``full_search: dfo`` alone
+(:class:`torchlatent.methods.subspace_dfo.SubspaceDFO`, quadratic models of the raw rewards in a
+random ``--dims``-dimensional subspace, first radius ``--radius``, a new subspace through the best
+point when the radius collapses), from the same start for the same budget. Each run appends one
 line to --out.
 """
 
@@ -34,6 +40,7 @@ from toolkit.script import run_script
 from torchlatent import optimize
 from torchlatent.bo import BayesianOptimizer
 from torchlatent.methods.step_size import OneFifthStep
+from torchlatent.methods.subspace_dfo import SubspaceDFO
 from torchlatent.primitives.demos import DemoSet
 
 SIZES = (25, 40, 55)  # executions after which the surrogate is fitted
@@ -115,6 +122,32 @@ def evolution_strategy(name: str, seeds, sigma0: float, out: Path) -> None:
           f"{sum(b < 1 for b in best)}/{len(best)} within 1 mm")
 
 
+def subspace_search(name: str, seeds, dims: int, radius: float, out: Path) -> None:
+    task, demos, n_seed, budget, _ = problem(name)
+    units = DemoUnits(task, demos)
+    for seed in seeds:
+        generator = torch.Generator().manual_seed(seed)
+        start = units.demo_points[torch.randperm(units.demo_points.shape[0], generator=generator)[:n_seed]]
+        distances = [units.distance(u) for u in start]
+        first = int(torch.tensor(distances).argmin())
+        search, restarts = SubspaceDFO(start[first], -distances[first] ** 2, dims, radius, seed=seed), 0
+        for _ in range(budget):
+            u, _ = search.ask()
+            distances.append(units.distance(u))
+            search.tell(u, -distances[-1] ** 2)  # Eq. 18's reward
+            if search.expired:
+                restarts += 1
+                search = SubspaceDFO(search.point(search.centre), float(search.R.max()), dims, radius,
+                                     seed=seed + 1000 * restarts)
+        _append(out, {"kind": "dfo", "problem": name, "seed": seed, "dims": dims, "radius": radius,
+                      "distances": distances, "best_mm": 1000 * min(distances), "restarts": restarts})
+    rows = [e for e in _read(out) if e["kind"] == "dfo" and e["problem"] == name and e["dims"] == dims
+            and e["radius"] == radius]
+    best = [e["best_mm"] for e in rows]
+    print(f"{name} subspace search dims={dims} radius={radius}: median best {statistics.median(best):.3f} mm, "
+          f"{sum(b < 1 for b in best)}/{len(best)} within 1 mm")
+
+
 def _append(out: Path, entry: dict) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("a") as f:
@@ -127,18 +160,22 @@ def _read(out: Path) -> list[dict]:
 
 def main():
     parser = argparse.ArgumentParser()
-    parser.add_argument("what", choices=("ranking", "es"))
+    parser.add_argument("what", choices=("ranking", "es", "dfo"))
     parser.add_argument("--problem", default="RT")
     parser.add_argument("--seeds", default="100-103")
     parser.add_argument("--sigma", type=float, default=0.3, help="es: first step, demo units")
+    parser.add_argument("--dims", type=int, default=6, help="dfo: the subspace's dimension")
+    parser.add_argument("--radius", type=float, default=1.0, help="dfo: the first radius, demo units")
     parser.add_argument("--out", type=Path, default=Path("experiments/results/full_arm_diagnosis.jsonl"))
     args = parser.parse_args()
     first, _, last = args.seeds.partition("-")
     seeds = range(int(first), int(last or first) + 1)
     if args.what == "ranking":
         ranking(args.problem, seeds, args.out)
-    else:
+    elif args.what == "es":
         evolution_strategy(args.problem, seeds, args.sigma, args.out)
+    else:
+        subspace_search(args.problem, seeds, args.dims, args.radius, args.out)
 
 
 if __name__ == "__main__":

@@ -27,19 +27,20 @@ from torchlatent.tasks import FeedingTask, PointReachTask, ViaPointTask
 VIA = {"T1": ("wave", 8, 201, 0.45, 0.005), "T2": ("hook", 6, 202, 0.60, 0.007), "T3": ("arc", 10, 203, 0.65, 0.003)}
 # Every variant spells out the options it was measured with (the defaults changed since).
 CONVERGED = {"full_fit_maxiter": 0}  # the full arm's fits to convergence, as every variant before the fit100 ones
-HANDOVER = {"design": "handover", "full_margin": 1.0, "full_length_init": 0.4, **CONVERGED}
-SWITCH = {"design": "portfolio", "allocation": "switch", "full_margin": 1.0, **CONVERGED}
+GP = {"full_search": "gp", "stall": 5}  # the full arm and stall rule of every variant before the dfo ones
+HANDOVER = {"design": "handover", "full_margin": 1.0, "full_length_init": 0.4, **CONVERGED, **GP}
+SWITCH = {"design": "portfolio", "allocation": "switch", "full_margin": 1.0, **CONVERGED, **GP}
 THOMPSON = {"design": "portfolio", "allocation": "thompson", "full_margin": 0.0, "full_expand": 0.0, "full_prior": 0,
-            **CONVERGED}
+            **CONVERGED, **GP}
 VARIANTS = {
     "handover": HANDOVER,
     "handover-m0.5-L0.2": {**HANDOVER, "full_margin": 0.5, "full_length_init": 0.2},
-    "grow": {"design": "grow", **CONVERGED},
+    "grow": {"design": "grow", **CONVERGED, **GP},
     "latent-only": {**HANDOVER, "stall": 1000},  # no hand-over: mi-gplvm-adaptive's search
     "handover-stall3": {**HANDOVER, "stall": 3},
     "handover-stall8": {**HANDOVER, "stall": 8},
     "handover-L0.2": {**HANDOVER, "full_length_init": 0.2},
-    "grow-dims8": {"design": "grow", "grow_dims": 8, **CONVERGED},
+    "grow-dims8": {"design": "grow", "grow_dims": 8, **CONVERGED, **GP},
     "portfolio-s1": {**SWITCH, "stall": 1},
     "portfolio-s2": {**SWITCH, "stall": 2},
     "portfolio-m0.5-L1.6": {**SWITCH, "stall": 1, "full_margin": 0.5, "full_length_init": 1.6},
