@@ -134,7 +134,7 @@ def subspace_search(name: str, seeds, dims: int, radius: float, out: Path) -> No
         for _ in range(budget):
             u, _ = search.ask()
             distances.append(units.distance(u))
-            search.tell(u, -distances[-1] ** 2)  # Eq. 18's reward
+            search.tell(u, -distances[-1] ** 2, planned=True)  # Eq. 18's reward
             if search.expired:
                 restarts += 1
                 search = SubspaceDFO(search.point(search.centre), float(search.R.max()), dims, radius,

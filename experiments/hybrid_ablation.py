@@ -70,6 +70,8 @@ VARIANTS = {
     "portfolio-m0-ts-dfo8": {**THOMPSON, "full_search": "dfo", "full_dims": 8},
     "handover-dfo6-s2": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 6},
     "handover-dfo6-s5": {"design": "handover", "stall": 5, "full_search": "dfo", "full_dims": 6},
+    # the same after the review's fixes (start points around the first centre; one planned point)
+    "handover-dfo6-s2-r": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 6},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",
                                         "full_expand": 0.5},
 }

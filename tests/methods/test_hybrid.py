@@ -314,7 +314,7 @@ def test_dfo_full_arm_searches_a_subspace_through_the_incumbent_and_leaves_the_b
         if method.stage == "full":
             search = method.full_dfo
             expected, kind = search.ask()
-            assert torch.allclose(p.point, expected) and method.full_kinds[p.id] == kind
+            assert torch.allclose(p.point, expected) and method.full_kinds[p.id] == (kind, True, 0)
             offset = p.point - search.origin
             assert torch.allclose(search.basis @ (search.basis.T @ offset), offset)  # inside its subspace
             low, high = method._demo_box()
@@ -325,6 +325,39 @@ def test_dfo_full_arm_searches_a_subspace_through_the_incumbent_and_leaves_the_b
     assert method.n_full_restarts == 0 and method.full_dfo.S.shape[0] == 1 + len(kinds)  # every rollout told
 
 
+def _dfo_handed_over(data, task):
+    method = build(data, seed=1, design="handover", stall=1, full_search="dfo", full_dims=3)
+    for _ in range(12):
+        if method.full_dfo is not None:
+            return method
+        drive(method, task, data, 1)
+    raise AssertionError("no hand-over in 12 executions")
+
+
+def test_dfo_plans_one_point_at_a_time_whatever_is_pending_or_told_first(setting):
+    task, data = setting
+    method = _dfo_handed_over(data, task)
+    [p1], [p2] = method.ask(), method.ask()
+    assert method.full_kinds[p1.id][1] and not method.full_kinds[p2.id][1]  # one planned point pending
+    method.tell([p2], [reward_of(task, data, p2.weights)])
+    [p3] = method.ask()
+    assert not method.full_kinds[p3.id][1] and len(method.full_dfo.queue) == 6  # p1 still pending
+    method.tell([p1], [reward_of(task, data, p1.weights)])
+    [p4] = method.ask()
+    assert method.full_kinds[p4.id][1] and len(method.full_dfo.queue) == 5  # p1 used a start point
+
+
+def test_dfo_restart_ignores_the_earlier_subspaces_pending_points(setting):
+    task, data = setting
+    method = _dfo_handed_over(data, task)
+    [p1], [p2] = method.ask(), method.ask()
+    method.full_dfo.radius_min = 1e9  # the next tell collapses the radius
+    method.tell([p1], [reward_of(task, data, p1.weights)])
+    assert method.n_full_restarts == 1 and method.full_dfo.S.shape[0] == 1
+    method.tell([p2], [reward_of(task, data, p2.weights)])
+    assert method.full_dfo.S.shape[0] == 1  # p2 lies in the earlier subspace, not in this one
+
+
 def test_dfo_start_points_fail_without_counting_against_the_full_arm(setting):
     task, data = setting
     method = build(data, seed=2, design="portfolio", allocation="thompson", full_search="dfo", full_dims=3)
@@ -332,7 +365,7 @@ def test_dfo_start_points_fail_without_counting_against_the_full_arm(setting):
     for _ in range(16):
         [p] = method.ask()
         record = method.arm_record.clone()
-        kind = method.full_kinds.get(p.id)
+        kind = method.full_kinds.get(p.id, (None,))[0]
         method.tell([p], [reward_of(task, data, p.weights)])
         if kind is not None:
             change = method.arm_record[1] - record[1]

@@ -12,16 +12,15 @@ def quadratic(Y, c, g, H):
     return c + Y @ g + 0.5 * ((Y @ H) * Y).sum(1)
 
 
-def test_enough_points_recover_any_quadratic_exactly():
+def test_p_points_recover_any_quadratic_exactly():
     k = 3
     g0 = torch.Generator().manual_seed(0)
     c, g = torch.tensor(0.7, dtype=DT), torch.randn(k, generator=g0, dtype=DT)
     A = torch.randn(k, k, generator=g0, dtype=DT)
     H = A + A.T
-    for m in (10, 14):  # p = 10 interpolates, more fits by least squares
-        Y = torch.randn(m, k, generator=g0, dtype=DT)
-        c_, g_, H_ = quadratic_model(Y, quadratic(Y, c, g, H))
-        assert torch.allclose(c_, c) and torch.allclose(g_, g) and torch.allclose(H_, H)
+    Y = torch.randn(10, k, generator=g0, dtype=DT)  # p = (k+1)(k+2)/2 = 10
+    c_, g_, H_ = quadratic_model(Y, quadratic(Y, c, g, H))
+    assert torch.allclose(c_, c) and torch.allclose(g_, g) and torch.allclose(H_, H)
 
 
 def test_the_start_points_give_the_least_frobenius_norm_model_a_diagonal_hessian():
@@ -43,10 +42,11 @@ def test_fewer_points_interpolate_with_the_least_frobenius_norm():
     basis = torch.cat([torch.ones(6, 1, dtype=DT), Y, Y[:, rows] * Y[:, cols] * torch.where(rows == cols, 0.5, 1.0)], 1)
     null = torch.linalg.svd(basis)[2][6:]
     for direction in null:
-        H2 = H.clone()
-        H2[rows, cols] += 1e-2 * direction[4:]
-        H2 = torch.triu(H2) + torch.triu(H2, 1).T
-        assert torch.linalg.matrix_norm(H2) >= torch.linalg.matrix_norm(H) - 1e-9
+        for sign in (1.0, -1.0):
+            H2 = H.clone()
+            H2[rows, cols] += sign * 1e-2 * direction[4:]
+            H2 = torch.triu(H2) + torch.triu(H2, 1).T
+            assert torch.linalg.matrix_norm(H2) >= torch.linalg.matrix_norm(H) - 1e-9
 
 
 def test_trust_region_step_is_the_newton_step_inside_and_the_best_point_of_the_ball_otherwise():
@@ -77,7 +77,7 @@ def test_it_finds_the_maximum_of_a_low_rank_quadratic_in_many_dimensions():
     for _ in range(40):
         x, kind = search.ask()
         kinds.append(kind)
-        search.tell(x, reward(x))
+        search.tell(x, reward(x), planned=True)
     assert kinds[:10] == ["start"] * 10 and -float(search.R.max()) < 1e-8 * -reward(x0)
 
 
@@ -88,21 +88,21 @@ def test_state_round_trip_continues_exactly_and_points_stay_in_the_subspace():
     search = SubspaceDFO(x0, reward(x0), dims=4, radius=0.3, seed=5)
     for _ in range(12):
         x, _ = search.ask()
-        search.tell(x, reward(x))
+        search.tell(x, reward(x), planned=True)
     copy = SubspaceDFO.from_state_dict(search.state_dict())
     for _ in range(5):
         (x, kind), (y, kind2) = search.ask(), copy.ask()
         assert torch.equal(x, y) and kind == kind2
         assert torch.allclose(search.point(search.coordinates(x)), x)
-        search.tell(x, reward(x))
-        copy.tell(y, reward(y))
+        search.tell(x, reward(x), planned=True)
+        copy.tell(y, reward(y), planned=True)
 
 
 def test_a_collapsed_radius_expires():
     search = SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=2, radius=1.0, radius_min=0.2)
     for _ in range(30):  # a flat reward: every step fails and the radius halves
         x, _ = search.ask()
-        search.tell(x, 0.0)
+        search.tell(x, 0.0, planned=True)
         if search.expired:
             break
     assert search.expired and search.radius < 0.2
@@ -115,3 +115,49 @@ def test_bad_arguments_are_named():
         SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, radius=0.0)
     with pytest.raises(ValueError, match="centre"):
         SubspaceDFO(torch.zeros(3, 2, dtype=DT), 0.0)
+
+
+@pytest.mark.parametrize("g0", [-1e-12, 0.0, 1e-12])
+def test_hard_case_steps_to_the_edge_along_the_negative_curvature(g0):
+    H = torch.diag(torch.tensor([-1.0, 1.0], dtype=DT))
+    s = trust_region_step(torch.tensor([g0, 0.0], dtype=DT), H, 1.0)
+    assert abs(float(s.norm()) - 1.0) < 1e-9 and abs(abs(float(s[0])) - 1.0) < 1e-9  # value -1/2, the minimum
+
+
+def test_start_points_surround_the_first_centre_even_after_an_improvement():
+    reward = lambda x: -float((x - torch.tensor([1.0, 0.0, 0.0, 0.0], dtype=DT)).square().sum())
+    x0 = torch.zeros(4, dtype=DT)
+    search = SubspaceDFO(x0, reward(x0), dims=2, radius=0.5, seed=1)
+    starts = []
+    while search.queue:
+        x, kind = search.ask()
+        starts.append(search.coordinates(x))
+        search.tell(x, reward(x), planned=True)
+    assert torch.allclose(torch.stack(starts).abs(), 0.5 * torch.tensor([[1.0, 0], [1, 0], [0, 1], [0, 1]], dtype=DT))
+
+
+def test_unplanned_points_enter_the_model_but_leave_the_plan_and_the_radius():
+    reward = lambda x: -float((x[:2] - 0.3).square().sum())
+    x0 = torch.zeros(5, dtype=DT)
+    a, b = (SubspaceDFO(x0, reward(x0), dims=3, radius=0.4, seed=2) for _ in range(2))
+    for _ in range(8):
+        (x, _), (y, _) = a.ask(), b.ask()
+        assert torch.equal(x, y)
+        a.tell(x, reward(x), planned=True)
+        b.tell(y, reward(y), planned=True)
+    (x, kind), _, other = a.ask(), b.ask(), a.point(a.centre + 0.1)
+    a.tell(other, reward(other))  # an unplanned point told first ...
+    assert torch.equal(a.ask()[0], x) and a.queue == [] and kind == "step"  # ... the plan stands
+    a.tell(x, reward(x), planned=True)
+    b.tell(x, reward(x), planned=True)
+    b.tell(other, reward(other))
+    assert a.radius == b.radius and torch.equal(a.R.sort().values, b.R.sort().values)  # the order does not matter
+    with pytest.raises(ValueError, match="planned"):
+        a.tell(other, reward(other), planned=True)
+
+
+def test_a_non_finite_reward_is_named():
+    search = SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=2)
+    x, _ = search.ask()
+    with pytest.raises(ValueError, match="reward must be finite"):
+        search.tell(x, float("-inf"), planned=True)

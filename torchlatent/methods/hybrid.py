@@ -127,6 +127,11 @@ def seen_context_scale(contexts: torch.Tensor, context: torch.Tensor, fallback: 
     return torch.full_like(fallback, math.e * d_max)
 
 
+def _stream(seed: int, index: int, purpose: int) -> int:
+    """A torch seed of its own for each (run seed, index, purpose)."""
+    return int(np.random.SeedSequence([seed % 2**64, index, purpose]).generate_state(1)[0])
+
+
 def kinds_of(kinds: list[str | None], mask: torch.Tensor) -> set[str | None]:
     """The kinds of the proposals selected by ``mask`` (n,)."""
     return {kind for kind, chosen in zip(kinds, mask.tolist()) if chosen}
@@ -205,7 +210,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.full_step: OneFifthStep | None = None  # full_search="es"
         self.full_dfo: SubspaceDFO | None = None  # full_search="dfo"
         self.n_full_restarts = 0  # subspaces of full_search="dfo" after the first
-        self.full_kinds: dict[int, str] = {}  # full_search="dfo": pending proposal id -> start/step/geometry
+        # full_search="dfo": pending proposal id -> (kind, whether it is the search's planned point, subspace)
+        self.full_kinds: dict[int, tuple[str, bool, int]] = {}
         self.full_arm: set[int] = set()  # ids of pending proposals made by the full-space arm
         self.arm_record = torch.zeros(2, 2, dtype=torch.long)  # [arm, (successes, failures)], ARMS order
 
@@ -341,18 +347,19 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         best = int(self.obs_R.argmax())
         self.full_dfo = SubspaceDFO(self.full_points(self.obs_W[best][None])[0], float(self.obs_R[best]),
                                     dims=self.options["full_dims"], radius=self.options["full_radius_init"],
-                                    seed=self.seed * 1_000_003 + self.n_full_restarts)
+                                    seed=_stream(self.seed, self.n_full_restarts, 1))
 
-    def _dfo_points(self, n: int) -> list[tuple[torch.Tensor, str]]:
-        """n points of the subspace search: its next point, unless one of its proposals is still
-        pending, and then points at its radius in random subspace directions seeded by (seed, id)."""
+    def _dfo_points(self, n: int) -> list[tuple[torch.Tensor, str, bool]]:
+        """n (point, kind, planned) of the subspace search: its planned point unless that is pending
+        already, then points at its radius in random subspace directions seeded by (seed, id)."""
         search, chosen = self.full_dfo, []
-        if not self.full_arm:
-            chosen.append(search.ask())
+        if not any(planned and j == self.n_full_restarts for _, planned, j in self.full_kinds.values()):
+            chosen.append((*search.ask(), True))
         while len(chosen) < n:
-            generator = torch.Generator().manual_seed(self.seed * 1_000_003 + self.n_proposed + len(chosen))
+            generator = torch.Generator().manual_seed(_stream(self.seed, self.n_proposed + len(chosen), 2))
             direction = torch.randn(search.dims, dtype=DTYPE, generator=generator)
-            chosen.append((search.point(search.centre + search.radius * direction / direction.norm()), "geometry"))
+            point = search.point(search.centre + search.radius * direction / direction.norm())
+            chosen.append((point, "geometry", False))
         return chosen
 
     def _es_points(self, n: int) -> torch.Tensor:
@@ -394,8 +401,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             points = self._es_points(n)
         elif self.full_dfo is not None:
             chosen = self._dfo_points(n)
-            points = torch.stack([u for u, _ in chosen])
-            self.full_kinds |= {self.n_proposed + i: kind for i, (_, kind) in enumerate(chosen)}
+            points = torch.stack([u for u, _, _ in chosen])
+            self.full_kinds |= {self.n_proposed + i: (kind, planned, self.n_full_restarts)
+                                for i, (_, kind, planned) in enumerate(chosen)}
         else:
             waiting = [self.full_points(p.weights[None])[0] for p in pending]
             points = self.full.suggest(n, torch.stack(waiting) if waiting else None, bounds=self._full_box())
@@ -431,11 +439,12 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             self.full_step.update(improves(best_before, rewards[mine]))
             if self.full_step.expired:
                 self.full_step.restart()
-        kinds = [self.full_kinds.pop(p.id, None) for p in proposals]
+        made = [self.full_kinds.pop(p.id, None) for p in proposals]
+        kinds = [None if m is None else m[0] for m in made]
         if self.full_dfo is not None:
-            for p, reward, kind in zip(proposals, rewards, kinds):
-                if kind is not None:
-                    self.full_dfo.tell(self.full_points(p.weights[None])[0], float(reward))
+            for p, reward, m in zip(proposals, rewards, made):
+                if m is not None and m[2] == self.n_full_restarts:  # not a point of an earlier subspace
+                    self.full_dfo.tell(self.full_points(p.weights[None])[0], float(reward), planned=m[1])
             if self.full_dfo.expired:
                 self.n_full_restarts += 1
                 self._start_dfo()
@@ -481,7 +490,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         if self.full_dfo is not None:
             state["full_dfo"] = self.full_dfo.state_dict()
             state["n_full_restarts"] = self.n_full_restarts
-            state["full_kinds"] = dict(self.full_kinds)
+            state["full_kinds"] = {i: list(m) for i, m in self.full_kinds.items()}
         return state
 
     def _load_state(self, state: dict) -> None:
@@ -496,4 +505,5 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.full_step = OneFifthStep.from_state_dict(state["full_step"]) if "full_step" in state else None
         self.full_dfo = SubspaceDFO.from_state_dict(state["full_dfo"]) if "full_dfo" in state else None
         self.n_full_restarts = int(state.get("n_full_restarts", 0))
-        self.full_kinds = {int(i): str(kind) for i, kind in state.get("full_kinds", {}).items()}
+        self.full_kinds = {int(i): (str(kind), bool(planned), int(j))
+                           for i, (kind, planned, j) in state.get("full_kinds", {}).items()}
