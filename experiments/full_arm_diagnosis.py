@@ -100,13 +100,18 @@ def ranking(name: str, seeds, out: Path) -> None:
             print(f"{name} n={n} side={side}: median Spearman {statistics.median(values):.2f} ({len(values)} runs)")
 
 
+def _random_demos(units: DemoUnits, n: int, seed: int):
+    """The run's generator (seeded by ``seed``), n demos drawn with it (n, D) and their distances."""
+    generator = torch.Generator().manual_seed(seed)
+    start = units.demo_points[torch.randperm(units.demo_points.shape[0], generator=generator)[:n]]
+    return generator, start, [units.distance(u) for u in start]
+
+
 def evolution_strategy(name: str, seeds, sigma0: float, out: Path) -> None:
     task, demos, n_seed, budget, _ = problem(name)
     units = DemoUnits(task, demos)
     for seed in seeds:
-        generator = torch.Generator().manual_seed(seed)
-        start = units.demo_points[torch.randperm(units.demo_points.shape[0], generator=generator)[:n_seed]]
-        distances = [units.distance(u) for u in start]
+        generator, start, distances = _random_demos(units, n_seed, seed)
         x, best, step = start[int(torch.tensor(distances).argmin())].clone(), min(distances), OneFifthStep(sigma0)
         for _ in range(budget):
             y = x + step.sigma * torch.randn(x.shape[0], generator=generator, dtype=x.dtype)
@@ -126,9 +131,7 @@ def subspace_search(name: str, seeds, dims: int, radius: float, out: Path) -> No
     task, demos, n_seed, budget, _ = problem(name)
     units = DemoUnits(task, demos)
     for seed in seeds:
-        generator = torch.Generator().manual_seed(seed)
-        start = units.demo_points[torch.randperm(units.demo_points.shape[0], generator=generator)[:n_seed]]
-        distances = [units.distance(u) for u in start]
+        _, start, distances = _random_demos(units, n_seed, seed)
         first = int(torch.tensor(distances).argmin())
         search, restarts = SubspaceDFO(start[first], -distances[first] ** 2, dims, radius, seed=seed), 0
         for _ in range(budget):
