@@ -326,12 +326,9 @@ def test_dfo_full_arm_searches_a_subspace_through_the_incumbent_and_leaves_the_b
 
 
 def _dfo_handed_over(data, task):
-    method = build(data, seed=1, design="handover", stall=1, full_search="dfo", full_dims=3)
-    for _ in range(12):
-        if method.full_dfo is not None:
-            return method
-        drive(method, task, data, 1)
-    raise AssertionError("no hand-over in 12 executions")
+    method = _handed_over(data, task, None, seed=1, full_dims=3)
+    assert method.stage == "full" and method.full_dfo is not None
+    return method
 
 
 def test_dfo_plans_one_point_at_a_time_whatever_is_pending_or_told_first(setting):
@@ -398,14 +395,14 @@ def test_options_are_checked():
 def test_full_fit_maxiter_reaches_the_full_arm_from_scratch_and_warm_started(setting, maxiter, expected):
     task, data = setting
     for earlier in (None, _earlier(data, task)):
-        method = _handed_over(data, task, earlier, full_fit_maxiter=maxiter)
+        method = _handed_over(data, task, earlier, full_search="gp", full_fit_maxiter=maxiter)
         assert method.stage == "full" and method.full.fit_maxiter == expected
 
 
 def _handed_over(data, task, earlier, **options):
     """A hand-over run (warm-started from ``earlier`` unless None), stopped at the hand-over
     (at most 10 executions in), before the full arm's first fit."""
-    method = build(data, design="handover", stall=1, **{"full_search": "gp", **options})
+    method = build(data, design="handover", stall=1, **options)
     if earlier is not None:
         method.warm_start(earlier)
     for _ in range(10):
@@ -419,7 +416,7 @@ def _handed_over(data, task, earlier, **options):
 def test_full_kernel_subspace_gives_the_full_arm_the_demos_principal_directions(setting, kernel):
     task, data = setting
     for earlier in (None, _earlier(data, task)):
-        method = _handed_over(data, task, earlier, full_kernel=kernel)
+        method = _handed_over(data, task, earlier, full_search="gp", full_kernel=kernel)
         assert method.stage == "full"
         if kernel == "ard":
             assert method.full.subspace is None
@@ -478,12 +475,7 @@ def test_warm_start_uses_earlier_runs_through_the_hand_over(setting, prior, desi
 
 def test_warm_started_default_hands_over_to_the_subspace_search_at_the_runs_incumbent(setting):
     task, data = setting
-    method = build(data, seed=0, stall=1)
-    method.warm_start(_earlier(data, task))
-    for _ in range(12):
-        drive(method, task, data, 1)
-        if method.full_dfo is not None:
-            break
+    method = _handed_over(data, task, _earlier(data, task), seed=0)
     assert method.stage == "full" and method.full is None and method.n_full_restarts == 0
     best = method.full_points(method.obs_W[method.obs_R.argmax()][None])[0]
     assert torch.allclose(method.full_dfo.origin, best) and float(method.full_dfo.R[0]) == float(method.obs_R.max())

@@ -132,11 +132,6 @@ def _stream(seed: int, index: int, purpose: int) -> int:
     return int(np.random.SeedSequence([seed % 2**64, index, purpose]).generate_state(1)[0])
 
 
-def kinds_of(kinds: list[str | None], mask: torch.Tensor) -> set[str | None]:
-    """The kinds of the proposals selected by ``mask`` (n,)."""
-    return {kind for kind, chosen in zip(kinds, mask.tolist()) if chosen}
-
-
 class HybridMIGPLVM(AdaptiveMIGPLVM):
     """The latent and the full-space search, executions allocated by their successes
     (``portfolio``), or the latent search until it stalls, then the full weight space
@@ -439,10 +434,10 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             self.full_step.update(improves(best_before, rewards[mine]))
             if self.full_step.expired:
                 self.full_step.restart()
-        made = [self.full_kinds.pop(p.id, None) for p in proposals]
-        kinds = [None if m is None else m[0] for m in made]
+        dfo_made = [self.full_kinds.pop(p.id, None) for p in proposals]  # (kind, planned, subspace) or None
+        dfo_steps = torch.tensor([m is not None and m[0] == "step" for m in dfo_made])
         if self.full_dfo is not None:
-            for p, reward, m in zip(proposals, rewards, made):
+            for p, reward, m in zip(proposals, rewards, dfo_made):
                 if m is not None and m[2] == self.n_full_restarts:  # not a point of an earlier subspace
                     self.full_dfo.tell(self.full_points(p.weights[None])[0], float(reward), planned=m[1])
             if self.full_dfo.expired:
@@ -453,7 +448,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         for arm, made in enumerate((searched & ~by_full, mine)):
             if made.any():
                 success = improves(best_before, rewards[made])
-                if success or arm == 0 or self.full_dfo is None or "step" in kinds_of(kinds, made):
+                if success or arm == 0 or self.full_dfo is None or (dfo_steps & made).any():
                     self.arm_record[arm, 0 if success else 1] += 1
         if self._thompson:
             return

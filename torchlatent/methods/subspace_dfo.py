@@ -42,8 +42,6 @@ import torch
 
 from torchlatent._checks import DTYPE, as_tensor, check_positive_int
 
-KINDS = ("start", "step", "geometry")
-
 
 def trust_region_step(g: torch.Tensor, H: torch.Tensor, radius: float) -> torch.Tensor:
     """(k,) s minimising g.s + s.H s / 2 over ||s|| <= radius (Moré & Sorensen, SIAM J. Sci. Stat.
