@@ -72,6 +72,16 @@ VARIANTS = {
     "handover-dfo6-s5": {"design": "handover", "stall": 5, "full_search": "dfo", "full_dims": 6},
     # the same after the review's fixes (start points around the first centre; one planned point)
     "handover-dfo6-s2-r": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 6},
+    # the subspace's first latent_dim directions the demos' principal ones; an earlier hand-over
+    "handover-dfo6-s2-demos": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 6,
+                               "full_basis": "demos"},
+    "handover-dfo7-s2-demos": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 7,
+                               "full_basis": "demos"},
+    "handover-dfo8-s2-demos": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 8,
+                               "full_basis": "demos"},
+    "handover-dfo6-s1": {"design": "handover", "stall": 1, "full_search": "dfo", "full_dims": 6},
+    "handover-dfo6-s1-demos": {"design": "handover", "stall": 1, "full_search": "dfo", "full_dims": 6,
+                               "full_basis": "demos"},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",
                                         "full_expand": 0.5},
 }

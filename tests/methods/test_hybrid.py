@@ -331,6 +331,17 @@ def _dfo_handed_over(data, task):
     return method
 
 
+@pytest.mark.parametrize("basis", ["random", "demos"])
+def test_dfo_basis_demos_holds_the_demos_principal_directions(setting, basis):
+    task, data = setting
+    method = _handed_over(data, task, None, seed=1, full_dims=4, full_basis=basis)
+    V = method.full_dfo.basis  # (D, 4) in demo units
+    U = method.full_points(data.weights)
+    principal = torch.linalg.svd(U - U.mean(0), full_matrices=False)[2][:2].T  # latent_dim = 2
+    inside = torch.allclose(V @ (V.T @ principal), principal, atol=1e-9)
+    assert inside == (basis == "demos") and torch.allclose(V.T @ V, torch.eye(4, dtype=V.dtype), atol=1e-12)
+
+
 def test_dfo_plans_one_point_at_a_time_whatever_is_pending_or_told_first(setting):
     task, data = setting
     method = _dfo_handed_over(data, task)
@@ -386,7 +397,7 @@ def test_options_are_checked():
                           ({"design": "grow", "explore": "residual"}, "explore"), ({"rank_k": 0.0}, "rank_k"),
                           ({"full_search": "cmaes"}, "full_search"),
                           ({"full_step_init": 0.0}, "full_step_init"), ({"full_dims": 0}, "full_dims"),
-                          ({"full_radius_init": 0.0}, "full_radius_init")]:
+                          ({"full_radius_init": 0.0}, "full_radius_init"), ({"full_basis": "pca"}, "full_basis")]:
         with pytest.raises(ValueError, match=name):
             make_method("mi-gplvm-hybrid", W, R, n_seed=4, latent_dim=2, **options)
 

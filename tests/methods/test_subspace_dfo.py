@@ -115,6 +115,21 @@ def test_bad_arguments_are_named():
         SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, radius=0.0)
     with pytest.raises(ValueError, match="centre"):
         SubspaceDFO(torch.zeros(3, 2, dtype=DT), 0.0)
+    with pytest.raises(ValueError, match="directions"):
+        SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=2, directions=torch.ones(4, 1, dtype=DT))
+    with pytest.raises(ValueError, match="directions"):
+        SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=1, directions=torch.eye(3, dtype=DT)[:, :2])
+
+
+def test_given_directions_span_the_first_basis_columns_and_the_rest_is_orthonormal():
+    directions = torch.randn(8, 2, dtype=DT, generator=torch.Generator().manual_seed(3))
+    search = SubspaceDFO(torch.zeros(8, dtype=DT), 0.0, dims=5, seed=4, directions=directions)
+    V = search.basis
+    assert torch.allclose(V.T @ V, torch.eye(5, dtype=DT), atol=1e-12)
+    first = V[:, :2]
+    assert torch.allclose(first @ (first.T @ directions), directions, atol=1e-12)  # they span the directions
+    other = SubspaceDFO(torch.zeros(8, dtype=DT), 0.0, dims=5, seed=5, directions=directions).basis
+    assert torch.allclose(other[:, :2].abs(), first.abs()) and not torch.allclose(other[:, 2:].abs(), V[:, 2:].abs())
 
 
 @pytest.mark.parametrize("g0", [-1e-12, 0.0, 1e-12])

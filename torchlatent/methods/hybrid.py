@@ -114,6 +114,7 @@ ALLOCATIONS = ("switch", "thompson")
 REWARD_TRANSFORMS = ("auto", "none", "log")
 FULL_KERNELS = ("ard", "subspace")
 FULL_SEARCHES = ("gp", "es", "dfo")
+FULL_BASES = ("random", "demos")
 ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
@@ -145,7 +146,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     (thompson: the full arm's prior failures from scratch and when warm-started),
     ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior`` (``seen`` | ``task``, warm start),
     ``full_search`` (``gp`` | ``es`` | ``dfo``), ``full_step_init`` (the ES's first step),
-    ``full_dims`` and ``full_radius_init`` (the subspace search's dimension and first radius).
+    ``full_dims``, ``full_basis`` and ``full_radius_init`` (the subspace search's dimension, basis and
+    first radius).
     """
 
     name = "mi-gplvm-hybrid"
@@ -160,6 +162,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                                     "steps in a random subspace through it (dfo)", choices=FULL_SEARCHES,
                               before="gp"),
         "full_dims": Option(6, "full_search='dfo': the random subspace's dimension", low=1),
+        "full_basis": Option("random", "full_search='dfo': the subspace's basis all random, or its first "
+                                       "latent_dim directions the demos' principal ones (demos)",
+                             choices=FULL_BASES, before="random"),
         "full_radius_init": Option(1.0, "full_search='dfo': the first trust-region radius, in the demos' "
                                         "per-weight standard deviations", low=0.0, low_open=True),
         "full_step_init": Option(0.3, "full_search='es': the first step, in the demos' per-weight standard "
@@ -339,10 +344,14 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
 
     def _start_dfo(self) -> None:
         """A subspace search through the run's incumbent; subspace j's basis is seeded by (seed, j)."""
-        best = int(self.obs_R.argmax())
+        best, o = int(self.obs_R.argmax()), self.options
+        directions = None
+        if o["full_basis"] == "demos":
+            directions = self._demo_subspace()[:, :o["full_dims"]]
+            directions = directions / directions.norm(dim=0)
         self.full_dfo = SubspaceDFO(self.full_points(self.obs_W[best][None])[0], float(self.obs_R[best]),
-                                    dims=self.options["full_dims"], radius=self.options["full_radius_init"],
-                                    seed=_stream(self.seed, self.n_full_restarts, 1))
+                                    dims=o["full_dims"], radius=o["full_radius_init"],
+                                    seed=_stream(self.seed, self.n_full_restarts, 1), directions=directions)
 
     def _dfo_points(self, n: int) -> list[tuple[torch.Tensor, str, bool]]:
         """n (point, kind, planned) of the subspace search: its planned point unless that is pending

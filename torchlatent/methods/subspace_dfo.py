@@ -88,17 +88,25 @@ class SubspaceDFO:
         radius: the first trust-region radius Delta, in the units of x.
         radius_min: Delta below which the search has ``expired``.
         seed: seed of the basis V.
+        directions: (D, m) directions, m <= dims, that V's first m columns span (the rest random), or
+            None: all random.
     """
 
     def __init__(self, centre, reward: float, dims: int = 6, radius: float = 1.0, radius_min: float = 1e-4,
-                 seed: int = 0):
+                 seed: int = 0, directions=None):
         centre = as_tensor(centre, "centre", ndim=1)
         dims = check_positive_int(dims, "dims")
         if not (radius > 0 and radius_min > 0):
             raise ValueError(f"radius and radius_min must be > 0, got {radius!r} and {radius_min!r}")
         k = min(dims, centre.shape[0])
         generator = torch.Generator().manual_seed(int(seed))
-        self.basis = torch.linalg.qr(torch.randn(centre.shape[0], k, generator=generator, dtype=DTYPE))[0]
+        draws = torch.randn(centre.shape[0], k, generator=generator, dtype=DTYPE)
+        if directions is not None:
+            directions = as_tensor(directions, "directions", ndim=2)
+            if directions.shape[0] != centre.shape[0] or directions.shape[1] > k:
+                raise ValueError(f"directions must be (D={centre.shape[0]}, m <= {k}), got {tuple(directions.shape)}")
+            draws = torch.cat([directions, draws[:, directions.shape[1]:]], 1)
+        self.basis = torch.linalg.qr(draws)[0]
         self.origin = centre.clone()
         self.radius, self.radius_min = float(radius), float(radius_min)
         self.S = torch.zeros(1, k, dtype=DTYPE)  # told points, subspace coordinates
