@@ -28,6 +28,7 @@ VIA = {"T1": ("wave", 8, 201, 0.45, 0.005), "T2": ("hook", 6, 202, 0.60, 0.007),
 # Every variant spells out the options it was measured with (the defaults changed since).
 CONVERGED = {"full_fit_maxiter": 0}  # the full arm's fits to convergence, as every variant before the fit100 ones
 GP = {"full_search": "gp", "stall": 5}  # the full arm and stall rule of every variant before the dfo ones
+DFO = {"full_search": "dfo", "full_start": "both"}  # the subspace search's start of every variant before the plus ones
 HANDOVER = {"design": "handover", "full_margin": 1.0, "full_length_init": 0.4, **CONVERGED, **GP}
 SWITCH = {"design": "portfolio", "allocation": "switch", "full_margin": 1.0, **CONVERGED, **GP}
 THOMPSON = {"design": "portfolio", "allocation": "thompson", "full_margin": 0.0, "full_expand": 0.0, "full_prior": 0,
@@ -66,22 +67,26 @@ VARIANTS = {
     # the full arm a (1+1)-ES with the 1/5th success rule instead of GP-UCB in a trust region
     "portfolio-m0-ts-es": {**THOMPSON, "full_search": "es"},
     # the full arm quadratic-model trust-region steps in a random subspace of 6 or 8 dimensions
-    "portfolio-m0-ts-dfo6": {**THOMPSON, "full_search": "dfo", "full_dims": 6},
-    "portfolio-m0-ts-dfo8": {**THOMPSON, "full_search": "dfo", "full_dims": 8},
-    "handover-dfo6-s2": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 6},
-    "handover-dfo6-s5": {"design": "handover", "stall": 5, "full_search": "dfo", "full_dims": 6},
+    "portfolio-m0-ts-dfo6": {**THOMPSON, **DFO, "full_dims": 6},
+    "portfolio-m0-ts-dfo8": {**THOMPSON, **DFO, "full_dims": 8},
+    "handover-dfo6-s2": {"design": "handover", "stall": 2, **DFO, "full_dims": 6},
+    "handover-dfo6-s5": {"design": "handover", "stall": 5, **DFO, "full_dims": 6},
     # the same after the review's fixes (start points around the first centre; one planned point)
-    "handover-dfo6-s2-r": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 6},
-    # the subspace's first latent_dim directions the demos' principal ones; an earlier hand-over
-    "handover-dfo6-s2-demos": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 6,
+    "handover-dfo6-s2-r": {"design": "handover", "stall": 2, **DFO, "full_dims": 6},
+    # the subspace's first latent_dim directions the demos' principal ones
+    "handover-dfo6-s2-demos": {"design": "handover", "stall": 2, **DFO, "full_dims": 6,
                                "full_basis": "demos"},
-    "handover-dfo7-s2-demos": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 7,
+    "handover-dfo7-s2-demos": {"design": "handover", "stall": 2, **DFO, "full_dims": 7,
                                "full_basis": "demos"},
-    "handover-dfo8-s2-demos": {"design": "handover", "stall": 2, "full_search": "dfo", "full_dims": 8,
+    "handover-dfo8-s2-demos": {"design": "handover", "stall": 2, **DFO, "full_dims": 8,
                                "full_basis": "demos"},
-    "handover-dfo6-s1": {"design": "handover", "stall": 1, "full_search": "dfo", "full_dims": 6},
-    "handover-dfo6-s1-demos": {"design": "handover", "stall": 1, "full_search": "dfo", "full_dims": 6,
-                               "full_basis": "demos"},
+    # start points on one side of the first centre only (k instead of 2 k)
+    "handover-dfo6-s2-plus": {"design": "handover", "stall": 2, **DFO, "full_dims": 6,
+                              "full_start": "plus"},  # the default since it was measured
+    "handover-dfo8-s2-plus": {"design": "handover", "stall": 2, **DFO, "full_dims": 8,
+                              "full_start": "plus"},
+    # an earlier hand-over
+    "handover-dfo6-s1": {"design": "handover", "stall": 1, **DFO, "full_dims": 6},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",
                                         "full_expand": 0.5},
 }

@@ -36,6 +36,7 @@ def test_registered_with_the_adaptive_options_and_its_own():
     assert cls is HybridMIGPLVM and set(registry()["mi-gplvm-adaptive"].OPTIONS) < set(cls.OPTIONS)
     assert cls.defaults()["design"] == "handover" and cls.defaults()["stall"] == 2
     assert cls.defaults()["full_search"] == "dfo" and cls.defaults()["full_dims"] == 6
+    assert cls.defaults()["full_start"] == "plus" and cls.defaults()["full_basis"] == "random"
     assert cls.defaults()["allocation"] == "thompson"
     assert cls.defaults()["reward_transform"] == "auto" and cls.defaults()["full_fit_maxiter"] == 100
     assert cls.defaults()["full_kernel"] == "ard"
@@ -342,6 +343,13 @@ def test_dfo_basis_demos_holds_the_demos_principal_directions(setting, basis):
     assert inside == (basis == "demos") and torch.allclose(V.T @ V, torch.eye(4, dtype=V.dtype), atol=1e-12)
 
 
+@pytest.mark.parametrize("start, n_start", [("both", 8), ("plus", 4)])
+def test_dfo_full_start_sets_the_start_points(setting, start, n_start):
+    task, data = setting
+    method = _handed_over(data, task, None, seed=1, full_dims=4, full_start=start)
+    assert len(method.full_dfo.queue) == n_start
+
+
 def test_dfo_plans_one_point_at_a_time_whatever_is_pending_or_told_first(setting):
     task, data = setting
     method = _dfo_handed_over(data, task)
@@ -397,7 +405,8 @@ def test_options_are_checked():
                           ({"design": "grow", "explore": "residual"}, "explore"), ({"rank_k": 0.0}, "rank_k"),
                           ({"full_search": "cmaes"}, "full_search"),
                           ({"full_step_init": 0.0}, "full_step_init"), ({"full_dims": 0}, "full_dims"),
-                          ({"full_radius_init": 0.0}, "full_radius_init"), ({"full_basis": "pca"}, "full_basis")]:
+                          ({"full_radius_init": 0.0}, "full_radius_init"), ({"full_basis": "pca"}, "full_basis"),
+                          ({"full_start": "minus"}, "full_start")]:
         with pytest.raises(ValueError, match=name):
             make_method("mi-gplvm-hybrid", W, R, n_seed=4, latent_dim=2, **options)
 

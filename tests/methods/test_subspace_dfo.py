@@ -115,10 +115,28 @@ def test_bad_arguments_are_named():
         SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, radius=0.0)
     with pytest.raises(ValueError, match="centre"):
         SubspaceDFO(torch.zeros(3, 2, dtype=DT), 0.0)
+    with pytest.raises(ValueError, match="start"):
+        SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, start="minus")
     with pytest.raises(ValueError, match="directions"):
         SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=2, directions=torch.ones(4, 1, dtype=DT))
     with pytest.raises(ValueError, match="directions"):
         SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=1, directions=torch.eye(3, dtype=DT)[:, :2])
+
+
+def test_plus_start_takes_one_point_per_direction_then_steps_up_the_linear_model():
+    search = SubspaceDFO(torch.zeros(5, dtype=DT), 0.0, dims=3, radius=0.5, seed=1, start="plus")
+    gradient = torch.tensor([1.0, -2.0, 0.5, 0.0, 3.0], dtype=DT)
+    starts = []
+    for _ in range(3):
+        x, kind = search.ask()
+        starts.append(search.coordinates(x))
+        assert kind == "start"
+        search.tell(x, float(gradient @ x), planned=True)
+    assert torch.allclose(torch.stack(starts), 0.5 * torch.eye(3, dtype=DT), atol=1e-12)
+    x, kind = search.ask()  # a linear reward: the step is the projected gradient to the ball's edge
+    projected = search.basis.T @ gradient
+    expected = search.centre + 0.5 * projected / projected.norm()
+    assert kind == "step" and torch.allclose(search.coordinates(x), expected, atol=1e-9)
 
 
 def test_given_directions_span_the_first_basis_columns_and_the_rest_is_orthonormal():

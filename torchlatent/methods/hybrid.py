@@ -105,7 +105,7 @@ from torchlatent.methods.adaptive import AdaptiveMIGPLVM
 from torchlatent.methods.base import Proposal
 from torchlatent.methods.options import Option
 from torchlatent.methods.step_size import OneFifthStep
-from torchlatent.methods.subspace_dfo import SubspaceDFO
+from torchlatent.methods.subspace_dfo import STARTS, SubspaceDFO
 from torchlatent.methods.warm_start import WarmStart
 
 DESIGNS = ("handover", "grow", "portfolio")
@@ -146,8 +146,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     (thompson: the full arm's prior failures from scratch and when warm-started),
     ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior`` (``seen`` | ``task``, warm start),
     ``full_search`` (``gp`` | ``es`` | ``dfo``), ``full_step_init`` (the ES's first step),
-    ``full_dims``, ``full_basis`` and ``full_radius_init`` (the subspace search's dimension, basis and
-    first radius).
+    ``full_dims``, ``full_basis``, ``full_start`` and ``full_radius_init`` (the subspace search's
+    dimension, basis, start points and first radius).
     """
 
     name = "mi-gplvm-hybrid"
@@ -165,6 +165,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         "full_basis": Option("random", "full_search='dfo': the subspace's basis all random, or its first "
                                        "latent_dim directions the demos' principal ones (demos)",
                              choices=FULL_BASES, before="random"),
+        "full_start": Option("plus", "full_search='dfo': start points on both sides of the centre along each "
+                                     "basis direction (both, 2 full_dims) or on one (plus, full_dims)",
+                             choices=STARTS, before="both"),
         "full_radius_init": Option(1.0, "full_search='dfo': the first trust-region radius, in the demos' "
                                         "per-weight standard deviations", low=0.0, low_open=True),
         "full_step_init": Option(0.3, "full_search='es': the first step, in the demos' per-weight standard "
@@ -351,7 +354,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             directions = directions / directions.norm(dim=0)
         self.full_dfo = SubspaceDFO(self.full_points(self.obs_W[best][None])[0], float(self.obs_R[best]),
                                     dims=o["full_dims"], radius=o["full_radius_init"],
-                                    seed=_stream(self.seed, self.n_full_restarts, 1), directions=directions)
+                                    seed=_stream(self.seed, self.n_full_restarts, 1), directions=directions,
+                                    start=o["full_start"])
 
     def _dfo_points(self, n: int) -> list[tuple[torch.Tensor, str, bool]]:
         """n (point, kind, planned) of the subspace search: its planned point unless that is pending

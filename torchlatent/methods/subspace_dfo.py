@@ -10,7 +10,9 @@ resizes Delta (Conn, Scheinberg & Vicente, "Introduction to derivative-free opti
 - The model interpolates the p = (k+1)(k+2)/2 told points nearest the centre; with fewer it is the
   interpolant whose Hessian has the least Frobenius norm (Powell, "Least Frobenius norm updating of
   quadratic models that satisfy interpolation conditions", Math. Program. 2004).
-- The first 2k points are x0 +- Delta e_i (Powell's BOBYQA start, Cambridge NA report 2009/06).
+- The first 2k points are x0 +- Delta e_i (Powell's BOBYQA start, Cambridge NA report 2009/06), or
+  with ``start="plus"`` the k points x0 + Delta e_i (BOBYQA's start with its fewest, n + 1,
+  interpolation points): the first models are then linear, and the steps begin k executions sooner.
 - A step with rho >= 0.7 that reaches the ball's edge doubles Delta. A step with rho < 0.1 halves
   Delta if k + 1 told points lie within 2 Delta of the centre, else the next point improves the
   model's geometry: s_c + Delta u along the direction u least covered by those points.
@@ -41,6 +43,8 @@ import math
 import torch
 
 from torchlatent._checks import DTYPE, as_tensor, check_positive_int
+
+STARTS = ("both", "plus")
 
 
 def trust_region_step(g: torch.Tensor, H: torch.Tensor, radius: float) -> torch.Tensor:
@@ -90,14 +94,17 @@ class SubspaceDFO:
         seed: seed of the basis V.
         directions: (D, m) directions, m <= dims, that V's first m columns span (the rest random), or
             None: all random.
+        start: the start points x0 +- Delta e_i (``both``) or x0 + Delta e_i (``plus``).
     """
 
     def __init__(self, centre, reward: float, dims: int = 6, radius: float = 1.0, radius_min: float = 1e-4,
-                 seed: int = 0, directions=None):
+                 seed: int = 0, directions=None, start: str = "both"):
         centre = as_tensor(centre, "centre", ndim=1)
         dims = check_positive_int(dims, "dims")
         if not (radius > 0 and radius_min > 0):
             raise ValueError(f"radius and radius_min must be > 0, got {radius!r} and {radius_min!r}")
+        if start not in STARTS:
+            raise ValueError(f"start must be one of {STARTS}, got {start!r}")
         k = min(dims, centre.shape[0])
         generator = torch.Generator().manual_seed(int(seed))
         draws = torch.randn(centre.shape[0], k, generator=generator, dtype=DTYPE)
@@ -111,7 +118,8 @@ class SubspaceDFO:
         self.radius, self.radius_min = float(radius), float(radius_min)
         self.S = torch.zeros(1, k, dtype=DTYPE)  # told points, subspace coordinates
         self.R = torch.tensor([_finite(reward)], dtype=DTYPE)
-        self.queue = [sign * self.radius * e for e in torch.eye(k, dtype=DTYPE) for sign in (1.0, -1.0)]
+        signs = (1.0, -1.0) if start == "both" else (1.0,)
+        self.queue = [sign * self.radius * e for e in torch.eye(k, dtype=DTYPE) for sign in signs]
         self.needs_geometry = False
         self.planned: dict | None = None  # the next point until it is told: s, kind, best, gain
 
