@@ -322,7 +322,7 @@ def test_dfo_full_arm_searches_a_subspace_through_the_incumbent_and_leaves_the_b
             leaving += int(((p.point < low) | (p.point > high)).any())
             kinds.append(kind)
         method.tell([p], [reward_of(task, data, p.weights)])
-    assert method.full is None and kinds[:6] == ["start"] * 6 and "step" in kinds and leaving >= 1
+    assert method.full is None and kinds[:3] == ["start"] * 3 and "step" in kinds and leaving >= 1
     assert method.n_full_restarts == 0 and method.full_dfo.S.shape[0] == 1 + len(kinds)  # every rollout told
 
 
@@ -357,10 +357,10 @@ def test_dfo_plans_one_point_at_a_time_whatever_is_pending_or_told_first(setting
     assert method.full_kinds[p1.id][1] and not method.full_kinds[p2.id][1]  # one planned point pending
     method.tell([p2], [reward_of(task, data, p2.weights)])
     [p3] = method.ask()
-    assert not method.full_kinds[p3.id][1] and len(method.full_dfo.queue) == 6  # p1 still pending
+    assert not method.full_kinds[p3.id][1] and len(method.full_dfo.queue) == 3  # p1 still pending
     method.tell([p1], [reward_of(task, data, p1.weights)])
     [p4] = method.ask()
-    assert method.full_kinds[p4.id][1] and len(method.full_dfo.queue) == 5  # p1 used a start point
+    assert method.full_kinds[p4.id][1] and len(method.full_dfo.queue) == 2  # p1 used a start point
 
 
 def test_dfo_restart_ignores_the_earlier_subspaces_pending_points(setting):
