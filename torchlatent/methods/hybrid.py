@@ -12,8 +12,9 @@ Two searches share every observation of the run:
 
   - ``dfo`` (default): derivative-free trust-region steps with quadratic models of the raw
     rewards in a random ``full_dims``-dimensional affine subspace through the incumbent
-    (:class:`torchlatent.methods.subspace_dfo.SubspaceDFO`: 2 ``full_dims`` start points at
-    radius ``full_radius_init`` in demo units, then model steps), unbounded, so the demos' box is
+    (:class:`torchlatent.methods.subspace_dfo.SubspaceDFO`: ``full_dims`` start points at
+    radius ``full_radius_init`` in demo units, 2 ``full_dims`` with ``full_start="both"``, then
+    model steps), unbounded, so the demos' box is
     no cage; when its radius collapses it restarts in a new random subspace through the run's
     incumbent. Its start and geometry points count in the arm's record only when they improve
     the incumbent (a failed model step counts as a failure).
