@@ -85,6 +85,12 @@ VARIANTS = {
                               "full_start": "plus"},  # the default since it was measured
     "handover-dfo8-s2-plus": {"design": "handover", "stall": 2, **DFO, "full_dims": 8,
                               "full_start": "plus"},
+    "handover-dfo6-s2-plus-r0.5": {"design": "handover", "stall": 2, **DFO, "full_dims": 6, "full_start": "plus",
+                                   "full_radius_init": 0.5},
+    "handover-dfo6-s2-plus-r2": {"design": "handover", "stall": 2, **DFO, "full_dims": 6, "full_start": "plus",
+                                 "full_radius_init": 2.0},
+    "handover-dfo5-s2-plus": {"design": "handover", "stall": 2, **DFO, "full_dims": 5, "full_start": "plus"},
+    "handover-dfo6-s1-plus": {"design": "handover", "stall": 1, **DFO, "full_dims": 6, "full_start": "plus"},
     # an earlier hand-over
     "handover-dfo6-s1": {"design": "handover", "stall": 1, **DFO, "full_dims": 6},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",

@@ -322,7 +322,7 @@ def test_dfo_full_arm_searches_a_subspace_through_the_incumbent_and_leaves_the_b
             leaving += int(((p.point < low) | (p.point > high)).any())
             kinds.append(kind)
         method.tell([p], [reward_of(task, data, p.weights)])
-    assert method.full is None and kinds[:3] == ["start"] * 3 and "step" in kinds and leaving >= 1
+    assert method.full is None and kinds[:4] == ["start"] * 3 + ["step"] and leaving >= 1
     assert method.n_full_restarts == 0 and method.full_dfo.S.shape[0] == 1 + len(kinds)  # every rollout told
 
 
@@ -341,6 +341,21 @@ def test_dfo_basis_demos_holds_the_demos_principal_directions(setting, basis):
     principal = torch.linalg.svd(U - U.mean(0), full_matrices=False)[2][:2].T  # latent_dim = 2
     inside = torch.allclose(V @ (V.T @ principal), principal, atol=1e-9)
     assert inside == (basis == "demos") and torch.allclose(V.T @ V, torch.eye(4, dtype=V.dtype), atol=1e-12)
+
+
+def test_dfo_basis_contexts_holds_where_the_earlier_contexts_best_weights_differ(setting):
+    task, data = setting
+    earlier = _earlier(data, task)  # two contexts, alternating
+    bests = [earlier.weights[i::2][earlier.rewards[i::2].argmax()] for i in (0, 1)]
+    for basis in ("contexts", "random"):
+        method = _handed_over(data, task, earlier, seed=1, full_dims=4, full_basis=basis)
+        assert method.stage == "full"
+        d = method.full_points(bests[0][None])[0] - method.full_points(bests[1][None])[0]
+        V = method.full_dfo.basis
+        assert torch.allclose(V @ (V.T @ d), d, atol=1e-9) == (basis == "contexts")
+    scratch, random = (_handed_over(data, task, None, seed=1, full_dims=4, full_basis=b)
+                       for b in ("contexts", "random"))
+    assert torch.equal(scratch.full_dfo.basis, random.full_dfo.basis)  # from scratch there are no contexts
 
 
 @pytest.mark.parametrize("start, n_start", [("both", 8), ("plus", 4)])
@@ -451,11 +466,12 @@ def test_full_kernel_subspace_gives_the_full_arm_the_demos_principal_directions(
 
 def test_options_stored_before_they_existed_take_the_values_the_run_began_with():
     cls = registry()["mi-gplvm-hybrid"]
-    new = ("full_fit_maxiter", "warm_full_prior", "full_kernel", "full_search")
+    new = ("full_fit_maxiter", "warm_full_prior", "full_kernel", "full_search", "full_start", "full_basis")
     old = {k: v for k, v in cls.defaults().items() if k not in new}
     assert cls.stored_options({**old, "full_prior": 3}) == {**old, "full_prior": 3, "full_fit_maxiter": 0,
                                                             "warm_full_prior": 3, "full_kernel": "ard",
-                                                            "full_search": "gp"}
+                                                            "full_search": "gp", "full_start": "both",
+                                                            "full_basis": "random"}
     assert cls.stored_options(cls.defaults()) == cls.defaults()
 
 

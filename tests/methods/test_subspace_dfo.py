@@ -121,6 +121,8 @@ def test_bad_arguments_are_named():
         SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=2, directions=torch.ones(4, 1, dtype=DT))
     with pytest.raises(ValueError, match="directions"):
         SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=1, directions=torch.eye(3, dtype=DT)[:, :2])
+    with pytest.raises(ValueError, match="linearly independent"):
+        SubspaceDFO(torch.zeros(3, dtype=DT), 0.0, dims=2, directions=torch.ones(3, 2, dtype=DT))
 
 
 def test_plus_start_takes_one_point_per_direction_then_steps_up_the_linear_model():

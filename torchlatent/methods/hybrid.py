@@ -14,10 +14,12 @@ Two searches share every observation of the run:
     rewards in a random ``full_dims``-dimensional affine subspace through the incumbent
     (:class:`torchlatent.methods.subspace_dfo.SubspaceDFO`: ``full_dims`` start points at
     radius ``full_radius_init`` in demo units, 2 ``full_dims`` with ``full_start="both"``, then
-    model steps), unbounded, so the demos' box is
-    no cage; when its radius collapses it restarts in a new random subspace through the run's
-    incumbent. Its start and geometry points count in the arm's record only when they improve
-    the incumbent (a failed model step counts as a failure).
+    model steps), unbounded, so the demos' box is no cage; when its radius collapses it restarts
+    in a new random subspace through the run's incumbent. ``full_basis`` makes the subspace's
+    first directions (on every restart) the demos' principal ones (``demos``: min(``latent_dim``,
+    ``full_dims``, the demos' rank) of them) or, warm-started, those in which the earlier
+    contexts' best weights differ (``contexts``). Its start and geometry points count in the
+    arm's record only when they improve the incumbent (a failed model step counts as a failure).
   - ``gp``: a GP-UCB surrogate (:class:`torchlatent.bo.BayesianOptimizer`) over u on the demos'
     box widened by ``full_margin`` of its width on each side, fitted to *every* observation (the
     latent arm's rollouts enter at their executed weights), UCB maximised in a TuRBO trust region
@@ -115,7 +117,7 @@ ALLOCATIONS = ("switch", "thompson")
 REWARD_TRANSFORMS = ("auto", "none", "log")
 FULL_KERNELS = ("ard", "subspace")
 FULL_SEARCHES = ("gp", "es", "dfo")
-FULL_BASES = ("random", "demos")
+FULL_BASES = ("random", "demos", "contexts")
 ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
@@ -164,7 +166,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                               before="gp"),
         "full_dims": Option(6, "full_search='dfo': the random subspace's dimension", low=1),
         "full_basis": Option("random", "full_search='dfo': the subspace's basis all random, or its first "
-                                       "latent_dim directions the demos' principal ones (demos)",
+                                       "directions the demos' latent_dim principal ones (demos), or, when "
+                                       "warm-started, those in which the earlier contexts' best weights "
+                                       "differ (contexts)",
                              choices=FULL_BASES, before="random"),
         "full_start": Option("plus", "full_search='dfo': start points on both sides of the centre along each "
                                      "basis direction (both, 2 full_dims) or on one (plus, full_dims)",
@@ -352,11 +356,24 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         directions = None
         if o["full_basis"] == "demos":
             directions = self._demo_subspace()[:, :o["full_dims"]]
-            directions = directions / directions.norm(dim=0)
+        elif o["full_basis"] == "contexts" and self.earlier is not None:
+            directions = self._context_directions()[:, :o["full_dims"]]
         self.full_dfo = SubspaceDFO(self.full_points(self.obs_W[best][None])[0], float(self.obs_R[best]),
                                     dims=o["full_dims"], radius=o["full_radius_init"],
                                     seed=_stream(self.seed, self.n_full_restarts, 1), directions=directions,
                                     start=o["full_start"])
+
+    def _context_directions(self) -> torch.Tensor:
+        """(D, r) orthonormal directions, in demo units, in which the earlier runs' best weights
+        differ from context to context (r <= the number of earlier contexts - 1): where the best
+        motion moves as the context moves."""
+        e = self.earlier
+        _, index = torch.unique(e.contexts, dim=0, return_inverse=True)
+        bests = torch.stack([e.weights[index == j][e.rewards[index == j].argmax()]
+                             for j in range(int(index.max()) + 1)])
+        U = self.full_points(bests)
+        _, S, Vh = torch.linalg.svd(U - U.mean(0), full_matrices=False)
+        return Vh[S > 1e-9 * S.max().clamp_min(1e-300)].T
 
     def _dfo_points(self, n: int) -> list[tuple[torch.Tensor, str, bool]]:
         """n (point, kind, planned) of the subspace search: its planned point unless that is pending

@@ -92,8 +92,8 @@ class SubspaceDFO:
         radius: the first trust-region radius Delta, in the units of x.
         radius_min: Delta below which the search has ``expired``.
         seed: seed of the basis V.
-        directions: (D, m) directions, m <= dims, that V's first m columns span (the rest random), or
-            None: all random.
+        directions: (D, m) linearly independent directions, m <= dims, that V's first m columns
+            span (the rest random), or None: all random.
         start: the start points x0 +- Delta e_i (``both``) or x0 + Delta e_i (``plus``).
     """
 
@@ -112,6 +112,8 @@ class SubspaceDFO:
             directions = as_tensor(directions, "directions", ndim=2)
             if directions.shape[0] != centre.shape[0] or directions.shape[1] > k:
                 raise ValueError(f"directions must be (D={centre.shape[0]}, m <= {k}), got {tuple(directions.shape)}")
+            if int(torch.linalg.matrix_rank(directions)) < directions.shape[1]:
+                raise ValueError("directions must be linearly independent columns")
             draws = torch.cat([directions, draws[:, directions.shape[1]:]], 1)
         self.basis = torch.linalg.qr(draws)[0]
         self.origin = centre.clone()
