@@ -20,8 +20,9 @@ the problem's budget: a local search with a step-size rule and no surrogate.
 
 ``dfo`` is the subspace search of ``full_search: dfo`` alone
 (:class:`torchlatent.methods.subspace_dfo.SubspaceDFO`, quadratic models of the raw rewards in a
-random ``--dims``-dimensional subspace, first radius ``--radius``, a new subspace through the best
-point when the radius collapses), from the same start for the same budget. Each run appends one
+random ``--dims``-dimensional subspace, first radius ``--radius``, start points ``--start``
+(``both`` or ``plus``), a new subspace through the best point when the radius collapses), from
+the same start for the same budget. Each run appends one
 line to --out.
 """
 
@@ -40,7 +41,7 @@ from toolkit.script import run_script
 from torchlatent import optimize
 from torchlatent.bo import BayesianOptimizer
 from torchlatent.methods.step_size import OneFifthStep
-from torchlatent.methods.subspace_dfo import SubspaceDFO
+from torchlatent.methods.subspace_dfo import STARTS, SubspaceDFO
 from torchlatent.primitives.demos import DemoSet
 
 SIZES = (25, 40, 55)  # executions after which the surrogate is fitted
@@ -127,13 +128,14 @@ def evolution_strategy(name: str, seeds, sigma0: float, out: Path) -> None:
           f"{sum(b < 1 for b in best)}/{len(best)} within 1 mm")
 
 
-def subspace_search(name: str, seeds, dims: int, radius: float, out: Path) -> None:
+def subspace_search(name: str, seeds, dims: int, radius: float, start_points: str, out: Path) -> None:
     task, demos, n_seed, budget, _ = problem(name)
     units = DemoUnits(task, demos)
     for seed in seeds:
         _, start, distances = _random_demos(units, n_seed, seed)
         first = int(torch.tensor(distances).argmin())
-        search, restarts = SubspaceDFO(start[first], -distances[first] ** 2, dims, radius, seed=seed), 0
+        search = SubspaceDFO(start[first], -distances[first] ** 2, dims, radius, seed=seed, start=start_points)
+        restarts = 0
         for _ in range(budget):
             u, _ = search.ask()
             distances.append(units.distance(u))
@@ -141,13 +143,15 @@ def subspace_search(name: str, seeds, dims: int, radius: float, out: Path) -> No
             if search.expired:
                 restarts += 1
                 search = SubspaceDFO(search.point(search.centre), float(search.R.max()), dims, radius,
-                                     seed=seed + 1000 * restarts)
+                                     seed=seed + 1000 * restarts, start=start_points)
         _append(out, {"kind": "dfo", "problem": name, "seed": seed, "dims": dims, "radius": radius,
-                      "distances": distances, "best_mm": 1000 * min(distances), "restarts": restarts})
+                      "start": start_points, "distances": distances, "best_mm": 1000 * min(distances),
+                      "restarts": restarts})
     rows = [e for e in _read(out) if e["kind"] == "dfo" and e["problem"] == name and e["dims"] == dims
-            and e["radius"] == radius]
+            and e["radius"] == radius and e.get("start", "both") == start_points]
     best = [e["best_mm"] for e in rows]
-    print(f"{name} subspace search dims={dims} radius={radius}: median best {statistics.median(best):.3f} mm, "
+    print(f"{name} subspace search dims={dims} radius={radius} start={start_points}: "
+          f"median best {statistics.median(best):.3f} mm, "
           f"{sum(b < 1 for b in best)}/{len(best)} within 1 mm")
 
 
@@ -169,6 +173,7 @@ def main():
     parser.add_argument("--sigma", type=float, default=0.3, help="es: first step, demo units")
     parser.add_argument("--dims", type=int, default=6, help="dfo: the subspace's dimension")
     parser.add_argument("--radius", type=float, default=1.0, help="dfo: the first radius, demo units")
+    parser.add_argument("--start", choices=STARTS, default="both", help="dfo: the start points")
     parser.add_argument("--out", type=Path, default=Path("experiments/results/full_arm_diagnosis.jsonl"))
     args = parser.parse_args()
     first, _, last = args.seeds.partition("-")
@@ -178,7 +183,7 @@ def main():
     elif args.what == "es":
         evolution_strategy(args.problem, seeds, args.sigma, args.out)
     else:
-        subspace_search(args.problem, seeds, args.dims, args.radius, args.out)
+        subspace_search(args.problem, seeds, args.dims, args.radius, args.start, args.out)
 
 
 if __name__ == "__main__":
