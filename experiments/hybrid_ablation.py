@@ -91,8 +91,7 @@ VARIANTS = {
                                  "full_radius_init": 2.0},
     "handover-dfo5-s2-plus": {"design": "handover", "stall": 2, **DFO, "full_dims": 5, "full_start": "plus"},
     "handover-dfo6-s1-plus": {"design": "handover", "stall": 1, **DFO, "full_dims": 6, "full_start": "plus"},
-    "handover-dfo6-s2-plus-observed": {"design": "handover", "stall": 2, **DFO, "full_dims": 6,
-                                       "full_start": "plus", "full_basis": "observed"},
+    # "handover-dfo6-s2-plus-observed" (commit af98f7b, its option removed again): full_basis observed
     "latent-arm-only": {"design": "handover", "stall": 1000},  # the ablation of the full arm
     # an earlier hand-over
     "handover-dfo6-s1": {"design": "handover", "stall": 1, **DFO, "full_dims": 6},

@@ -117,7 +117,7 @@ ALLOCATIONS = ("switch", "thompson")
 REWARD_TRANSFORMS = ("auto", "none", "log")
 FULL_KERNELS = ("ard", "subspace")
 FULL_SEARCHES = ("gp", "es", "dfo")
-FULL_BASES = ("random", "demos", "contexts", "observed")
+FULL_BASES = ("random", "demos", "contexts")
 ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
@@ -358,26 +358,10 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             directions = self._demo_subspace()[:, :o["full_dims"]]
         elif o["full_basis"] == "contexts" and self.earlier is not None:
             directions = self._context_directions()[:, :o["full_dims"]]
-        points = rewards = None
-        if o["full_basis"] == "observed":
-            points, rewards = self._nearest_observed(best, o["full_dims"] // 2)
         self.full_dfo = SubspaceDFO(self.full_points(self.obs_W[best][None])[0], float(self.obs_R[best]),
                                     dims=o["full_dims"], radius=o["full_radius_init"],
                                     seed=_stream(self.seed, self.n_full_restarts, 1), directions=directions,
-                                    start=o["full_start"], points=points, rewards=rewards)
-
-    def _nearest_observed(self, best: int, m: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """(m', D) the run's executed points nearest the incumbent ``best`` (demo units) whose
-        offsets from it are linearly independent, m' <= m, and (m',) their rewards."""
-        U = self.full_points(self.obs_W)
-        offsets = U - U[best]
-        chosen: list[int] = []
-        for i in offsets.norm(dim=1).argsort().tolist():
-            if len(chosen) == m:
-                break
-            if i != best and int(torch.linalg.matrix_rank(offsets[chosen + [i]])) == len(chosen) + 1:
-                chosen.append(i)
-        return U[chosen], self.obs_R[chosen]
+                                    start=o["full_start"])
 
     def _context_directions(self) -> torch.Tensor:
         """(D, r) orthonormal directions, in demo units, in which the earlier runs' best weights

@@ -95,13 +95,10 @@ class SubspaceDFO:
         directions: (D, m) linearly independent directions, m <= dims, that V's first m columns
             span (the rest random), or None: all random.
         start: the start points x0 +- Delta e_i (``both``) or x0 + Delta e_i (``plus``).
-        points: (m, D) executed points, m <= dims, told with ``rewards`` (m,): their offsets from
-            x0 are the basis's first directions (instead of ``directions``), so they lie in the
-            subspace, enter the model, and take the place of the start points along them.
     """
 
     def __init__(self, centre, reward: float, dims: int = 6, radius: float = 1.0, radius_min: float = 1e-4,
-                 seed: int = 0, directions=None, start: str = "both", points=None, rewards=None):
+                 seed: int = 0, directions=None, start: str = "both"):
         centre = as_tensor(centre, "centre", ndim=1)
         dims = check_positive_int(dims, "dims")
         if not (radius > 0 and radius_min > 0):
@@ -111,9 +108,6 @@ class SubspaceDFO:
         k = min(dims, centre.shape[0])
         generator = torch.Generator().manual_seed(int(seed))
         draws = torch.randn(centre.shape[0], k, generator=generator, dtype=DTYPE)
-        if points is not None:
-            points = as_tensor(points, "points", ndim=2)
-            directions = (points - centre).T
         if directions is not None:
             directions = as_tensor(directions, "directions", ndim=2)
             if directions.shape[0] != centre.shape[0] or directions.shape[1] > k:
@@ -127,14 +121,9 @@ class SubspaceDFO:
         self.S = torch.zeros(1, k, dtype=DTYPE)  # told points, subspace coordinates
         self.R = torch.tensor([_finite(reward)], dtype=DTYPE)
         signs = (1.0, -1.0) if start == "both" else (1.0,)
-        spanned = 0 if points is None else points.shape[0]
-        self.queue = [sign * self.radius * e for e in torch.eye(k, dtype=DTYPE)[spanned:] for sign in signs]
+        self.queue = [sign * self.radius * e for e in torch.eye(k, dtype=DTYPE) for sign in signs]
         self.needs_geometry = False
         self.planned: dict | None = None  # the next point until it is told: s, kind, best, gain
-        if points is not None:
-            rewards = as_tensor(rewards, "rewards", ndim=1)
-            for x, r in zip(points, rewards):
-                self.tell(x, float(r))
 
     @property
     def dims(self) -> int:
