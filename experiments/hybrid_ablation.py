@@ -27,8 +27,9 @@ from torchlatent.tasks import FeedingTask, PointReachTask, ViaPointTask
 VIA = {"T1": ("wave", 8, 201, 0.45, 0.005), "T2": ("hook", 6, 202, 0.60, 0.007), "T3": ("arc", 10, 203, 0.65, 0.003)}
 # Every variant spells out the options it was measured with (the defaults changed since).
 CONVERGED = {"full_fit_maxiter": 0}  # the full arm's fits to convergence, as every variant before the fit100 ones
-GP = {"full_search": "gp", "stall": 5}  # the full arm and stall rule of every variant before the dfo ones
-DFO = {"full_search": "dfo", "full_start": "both"}  # the subspace search's start of every variant before the plus ones
+RANDOM_SEEDS = {"seed_trials": "random"}  # the seed trials of every variant before the -best ones
+GP = {"full_search": "gp", "stall": 5, **RANDOM_SEEDS}  # the full arm and stall rule of every variant before dfo
+DFO = {"full_search": "dfo", "full_start": "both", **RANDOM_SEEDS}  # the start of every dfo variant before -plus
 HANDOVER = {"design": "handover", "full_margin": 1.0, "full_length_init": 0.4, **CONVERGED, **GP}
 SWITCH = {"design": "portfolio", "allocation": "switch", "full_margin": 1.0, **CONVERGED, **GP}
 THOMPSON = {"design": "portfolio", "allocation": "thompson", "full_margin": 0.0, "full_expand": 0.0, "full_prior": 0,
@@ -82,7 +83,7 @@ VARIANTS = {
                                "full_basis": "demos"},
     # start points on one side of the first centre only (k instead of 2 k)
     "handover-dfo6-s2-plus": {"design": "handover", "stall": 2, **DFO, "full_dims": 6,
-                              "full_start": "plus"},  # the default since it was measured
+                              "full_start": "plus"},
     "handover-dfo8-s2-plus": {"design": "handover", "stall": 2, **DFO, "full_dims": 8,
                               "full_start": "plus"},
     "handover-dfo6-s2-plus-r0.5": {"design": "handover", "stall": 2, **DFO, "full_dims": 6, "full_start": "plus",
@@ -92,7 +93,10 @@ VARIANTS = {
     "handover-dfo5-s2-plus": {"design": "handover", "stall": 2, **DFO, "full_dims": 5, "full_start": "plus"},
     "handover-dfo6-s1-plus": {"design": "handover", "stall": 1, **DFO, "full_dims": 6, "full_start": "plus"},
     # "handover-dfo6-s2-plus-observed" (commit af98f7b, its option removed again): full_basis observed
-    "latent-arm-only": {"design": "handover", "stall": 1000},  # the ablation of the full arm
+    # the seed trials the demos of highest reward
+    "handover-dfo6-s2-plus-best": {"design": "handover", "stall": 2, **DFO, "full_dims": 6, "full_start": "plus",
+                                   "seed_trials": "best"},  # the default since it was measured
+    "latent-arm-only": {"design": "handover", "stall": 1000, **RANDOM_SEEDS},  # the ablation of the full arm
     # an earlier hand-over
     "handover-dfo6-s1": {"design": "handover", "stall": 1, **DFO, "full_dims": 6},
     "portfolio-m0-ts-fit100-sub-x0.5": {**THOMPSON, "full_fit_maxiter": 100, "full_kernel": "subspace",

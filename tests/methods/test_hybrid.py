@@ -37,6 +37,7 @@ def test_registered_with_the_adaptive_options_and_its_own():
     assert cls.defaults()["design"] == "handover" and cls.defaults()["stall"] == 2
     assert cls.defaults()["full_search"] == "dfo" and cls.defaults()["full_dims"] == 6
     assert cls.defaults()["full_start"] == "plus" and cls.defaults()["full_basis"] == "random"
+    assert cls.defaults()["seed_trials"] == "best"
     assert cls.defaults()["allocation"] == "thompson"
     assert cls.defaults()["reward_transform"] == "auto" and cls.defaults()["full_fit_maxiter"] == 100
     assert cls.defaults()["full_kernel"] == "ard"
@@ -343,6 +344,19 @@ def test_dfo_basis_demos_holds_the_demos_principal_directions(setting, basis):
     assert inside == (basis == "demos") and torch.allclose(V.T @ V, torch.eye(4, dtype=V.dtype), atol=1e-12)
 
 
+@pytest.mark.parametrize("trials", ["random", "best"])
+def test_seed_trials_best_reexecutes_the_demos_of_highest_reward_first(setting, trials):
+    task, data = setting
+    method = build(data, seed=3, seed_trials=trials)
+    best = torch.argsort(data.rewards, descending=True)[:4]  # n_seed = 4
+    asked = method.ask(4)
+    assert [p.phase for p in asked] == ["seed"] * 4
+    expected = best if trials == "best" else torch.randperm(data.weights.shape[0],
+                                                              generator=torch.Generator().manual_seed(3))[:4]
+    for p, index in zip(asked, expected.tolist()):
+        assert torch.allclose(p.weights, method.embedding.decode(method.embedding.latent[index]))
+
+
 def test_dfo_basis_contexts_holds_where_the_earlier_contexts_best_weights_differ(setting):
     task, data = setting
     earlier = _earlier(data, task)  # two contexts, alternating
@@ -421,7 +435,8 @@ def test_options_are_checked():
                           ({"full_search": "cmaes"}, "full_search"),
                           ({"full_step_init": 0.0}, "full_step_init"), ({"full_dims": 0}, "full_dims"),
                           ({"full_radius_init": 0.0}, "full_radius_init"), ({"full_basis": "pca"}, "full_basis"),
-                          ({"full_start": "minus"}, "full_start")]:
+                          ({"full_start": "minus"}, "full_start"),
+                          ({"seed_trials": "worst"}, "seed_trials")]:
         with pytest.raises(ValueError, match=name):
             make_method("mi-gplvm-hybrid", W, R, n_seed=4, latent_dim=2, **options)
 
@@ -466,12 +481,13 @@ def test_full_kernel_subspace_gives_the_full_arm_the_demos_principal_directions(
 
 def test_options_stored_before_they_existed_take_the_values_the_run_began_with():
     cls = registry()["mi-gplvm-hybrid"]
-    new = ("full_fit_maxiter", "warm_full_prior", "full_kernel", "full_search", "full_start", "full_basis")
+    new = ("full_fit_maxiter", "warm_full_prior", "full_kernel", "full_search", "full_start", "full_basis",
+           "seed_trials")
     old = {k: v for k, v in cls.defaults().items() if k not in new}
     assert cls.stored_options({**old, "full_prior": 3}) == {**old, "full_prior": 3, "full_fit_maxiter": 0,
                                                             "warm_full_prior": 3, "full_kernel": "ard",
                                                             "full_search": "gp", "full_start": "both",
-                                                            "full_basis": "random"}
+                                                            "full_basis": "random", "seed_trials": "random"}
     assert cls.stored_options(cls.defaults()) == cls.defaults()
 
 

@@ -118,6 +118,7 @@ REWARD_TRANSFORMS = ("auto", "none", "log")
 FULL_KERNELS = ("ard", "subspace")
 FULL_SEARCHES = ("gp", "es", "dfo")
 FULL_BASES = ("random", "demos", "contexts")
+SEED_TRIALS = ("random", "best")
 ARMS = ("latent", "full")  # the values of ``stage``: the arm that proposes the next search batch
 
 
@@ -160,6 +161,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                                       "over to the full weight space / grow a residual subspace", choices=DESIGNS),
         "stall": Option(2, "failed search batches in a row that make a stall (hand-over, growth, or a switch of "
                            "allocation: switch)", low=1),
+        "seed_trials": Option("best", "the seed trials: the reprojections of n_seed demos drawn at random, or "
+                                        "of the n_seed demos of highest reward (best)", choices=SEED_TRIALS,
+                              before="random"),
         "full_search": Option("dfo", "the full arm: GP-UCB in a trust region (gp), a (1+1)-ES with the 1/5th "
                                     "success rule around the incumbent (es), or quadratic-model trust-region "
                                     "steps in a random subspace through it (dfo)", choices=FULL_SEARCHES,
@@ -272,6 +276,14 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         self.refit()
         if self.region is not None:
             self.region = TrustRegion(self.dim, failure_tolerance=self.options["failure_tolerance"])
+
+    def seed_indices(self) -> torch.Tensor:
+        """The seed proposals' demo indices: drawn with ``seed``, or (``seed_trials="best"``) the
+        ``n_seed`` demos of highest reward, best first."""
+        drawn = super().seed_indices()
+        if self.options["seed_trials"] == "random":
+            return drawn
+        return torch.argsort(self.demo_rewards, descending=True, stable=True)[: self.n_seed]
 
     # ------------------------------------------------------------------ the full weight space
     def full_points(self, W: torch.Tensor) -> torch.Tensor:
