@@ -4,7 +4,8 @@ Two searches share every observation of the run:
 
 - the **latent arm** is ``mi-gplvm-adaptive`` (the MI-GPLVM of the demos, rank-weighted refits,
   UCB in a TuRBO trust region of the latent box, log rewards; :mod:`torchlatent.methods.adaptive`);
-  it makes the seed trials, and a rollout of the other arm enters its surrogate at its projection,
+  it makes the seed trials (``seed_trials``: the reprojections of the ``n_seed`` demos of highest
+  reward, or a random draw of them), and a rollout of the other arm enters its surrogate at its projection,
   while the rank-weighted refits pull the manifold toward the good ones;
 - the **full arm** searches the full weight space around the incumbent. Search points are the
   weights in demo units, u = (w - mean_w) / s_w (s_w: the demos' per-weight standard deviations,
@@ -151,7 +152,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     ``grow_dims`` (P grows to 2 P + grow_dims), ``context_prior`` (``seen`` | ``task``, warm start),
     ``full_search`` (``gp`` | ``es`` | ``dfo``), ``full_step_init`` (the ES's first step),
     ``full_dims``, ``full_basis``, ``full_start`` and ``full_radius_init`` (the subspace search's
-    dimension, basis, start points and first radius).
+    dimension, basis, start points and first radius), ``seed_trials`` (``best`` | ``random``).
     """
 
     name = "mi-gplvm-hybrid"
