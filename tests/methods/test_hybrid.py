@@ -37,7 +37,7 @@ def test_registered_with_the_adaptive_options_and_its_own():
     assert cls.defaults()["design"] == "handover" and cls.defaults()["stall"] == 2
     assert cls.defaults()["full_search"] == "dfo" and cls.defaults()["full_dims"] == 6
     assert cls.defaults()["full_start"] == "plus" and cls.defaults()["full_basis"] == "random"
-    assert cls.defaults()["seed_trials"] == "best"
+    assert cls.defaults()["seed_trials"] == "best" and cls.defaults()["warm_radius_init"] == 0.25
     assert cls.defaults()["allocation"] == "thompson"
     assert cls.defaults()["reward_transform"] == "auto" and cls.defaults()["full_fit_maxiter"] == 100
     assert cls.defaults()["full_kernel"] == "ard"
@@ -46,9 +46,10 @@ def test_registered_with_the_adaptive_options_and_its_own():
 
 
 def test_latent_stage_is_mi_gplvm_adaptive_until_the_stall(setting):
-    """Before the first stall every proposal is the adaptive method's, bit for bit."""
+    """Before the first stall every proposal is the adaptive method's, bit for bit (with the
+    adaptive method's random seed trials)."""
     task, data = setting
-    hybrid = build(data, seed=3, design="handover", stall=1000)
+    hybrid = build(data, seed=3, design="handover", stall=1000, seed_trials="random")
     adaptive = make_method("mi-gplvm-adaptive", data.weights, data.rewards, seed=3, n_seed=4, **LATENT)
     for a, b in zip(drive(hybrid, task, data, 9), drive(adaptive, task, data, 9), strict=True):
         assert torch.equal(a.weights, b.weights) and torch.equal(a.point, b.point)
@@ -345,14 +346,15 @@ def test_dfo_basis_demos_holds_the_demos_principal_directions(setting, basis):
 
 
 @pytest.mark.parametrize("trials", ["random", "best"])
-def test_seed_trials_best_reexecutes_the_demos_of_highest_reward_first(setting, trials):
+def test_seed_trials_are_the_demos_of_highest_reward_or_the_adaptive_methods_draw(setting, trials):
     task, data = setting
     method = build(data, seed=3, seed_trials=trials)
     best = torch.argsort(data.rewards, descending=True)[:4]  # n_seed = 4
     asked = method.ask(4)
     assert [p.phase for p in asked] == ["seed"] * 4
-    expected = best if trials == "best" else torch.randperm(data.weights.shape[0],
-                                                              generator=torch.Generator().manual_seed(3))[:4]
+    drawn = make_method("mi-gplvm-adaptive", data.weights, data.rewards, seed=3, n_seed=4, **LATENT).seed_queue
+    expected = best if trials == "best" else drawn
+    assert not torch.equal(best, drawn)
     for p, index in zip(asked, expected.tolist()):
         assert torch.allclose(p.weights, method.embedding.decode(method.embedding.latent[index]))
 
@@ -370,6 +372,13 @@ def test_dfo_basis_contexts_holds_where_the_earlier_contexts_best_weights_differ
     scratch, random = (_handed_over(data, task, None, seed=1, full_dims=4, full_basis=b)
                        for b in ("contexts", "random"))
     assert torch.equal(scratch.full_dfo.basis, random.full_dfo.basis)  # from scratch there are no contexts
+
+
+def test_warm_radius_init_is_the_first_radius_of_a_warm_started_subspace_search(setting):
+    task, data = setting
+    for earlier, expected in ((None, 0.7), (_earlier(data, task), 0.2)):
+        method = _handed_over(data, task, earlier, seed=1, full_radius_init=0.7, warm_radius_init=0.2)
+        assert method.stage == "full" and method.full_dfo.radius == expected
 
 
 @pytest.mark.parametrize("start, n_start", [("both", 8), ("plus", 4)])
@@ -436,7 +445,7 @@ def test_options_are_checked():
                           ({"full_step_init": 0.0}, "full_step_init"), ({"full_dims": 0}, "full_dims"),
                           ({"full_radius_init": 0.0}, "full_radius_init"), ({"full_basis": "pca"}, "full_basis"),
                           ({"full_start": "minus"}, "full_start"),
-                          ({"seed_trials": "worst"}, "seed_trials")]:
+                          ({"seed_trials": "worst"}, "seed_trials"), ({"warm_radius_init": 0.0}, "warm_radius_init")]:
         with pytest.raises(ValueError, match=name):
             make_method("mi-gplvm-hybrid", W, R, n_seed=4, latent_dim=2, **options)
 
@@ -482,12 +491,14 @@ def test_full_kernel_subspace_gives_the_full_arm_the_demos_principal_directions(
 def test_options_stored_before_they_existed_take_the_values_the_run_began_with():
     cls = registry()["mi-gplvm-hybrid"]
     new = ("full_fit_maxiter", "warm_full_prior", "full_kernel", "full_search", "full_start", "full_basis",
-           "seed_trials")
+           "seed_trials", "warm_radius_init")
     old = {k: v for k, v in cls.defaults().items() if k not in new}
     assert cls.stored_options({**old, "full_prior": 3}) == {**old, "full_prior": 3, "full_fit_maxiter": 0,
                                                             "warm_full_prior": 3, "full_kernel": "ard",
                                                             "full_search": "gp", "full_start": "both",
-                                                            "full_basis": "random", "seed_trials": "random"}
+                                                            "full_basis": "random", "seed_trials": "random",
+                                                            "warm_radius_init": old["full_radius_init"]}
+    assert cls.stored_options({**old, "full_radius_init": 0.4})["warm_radius_init"] == 0.4
     assert cls.stored_options(cls.defaults()) == cls.defaults()
 
 

@@ -5,8 +5,9 @@ Two searches share every observation of the run:
 - the **latent arm** is ``mi-gplvm-adaptive`` (the MI-GPLVM of the demos, rank-weighted refits,
   UCB in a TuRBO trust region of the latent box, log rewards; :mod:`torchlatent.methods.adaptive`);
   it makes the seed trials (``seed_trials``: the reprojections of the ``n_seed`` demos of highest
-  reward, or a random draw of them), and a rollout of the other arm enters its surrogate at its projection,
-  while the rank-weighted refits pull the manifold toward the good ones;
+  reward, ``best``, or of ``n_seed`` demos drawn at random, ``random``), and a rollout of the
+  other arm enters its surrogate at its projection, while the rank-weighted refits pull the
+  manifold toward the good ones;
 - the **full arm** searches the full weight space around the incumbent. Search points are the
   weights in demo units, u = (w - mean_w) / s_w (s_w: the demos' per-weight standard deviations,
   the diagonal of the ProMP covariance). It starts the first time it is chosen. ``full_search``:
@@ -162,8 +163,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                                       "over to the full weight space / grow a residual subspace", choices=DESIGNS),
         "stall": Option(2, "failed search batches in a row that make a stall (hand-over, growth, or a switch of "
                            "allocation: switch)", low=1),
-        "seed_trials": Option("best", "the seed trials: the reprojections of n_seed demos drawn at random, or "
-                                        "of the n_seed demos of highest reward (best)", choices=SEED_TRIALS,
+        "seed_trials": Option("best", "the seed trials: the reprojections of the n_seed demos of highest "
+                                      "reward (best) or of n_seed demos drawn at random (random)", choices=SEED_TRIALS,
                               before="random"),
         "full_search": Option("dfo", "the full arm: GP-UCB in a trust region (gp), a (1+1)-ES with the 1/5th "
                                     "success rule around the incumbent (es), or quadratic-model trust-region "
@@ -180,6 +181,9 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
                              choices=STARTS, before="both"),
         "full_radius_init": Option(1.0, "full_search='dfo': the first trust-region radius, in the demos' "
                                         "per-weight standard deviations", low=0.0, low_open=True),
+        "warm_radius_init": Option(0.25, "full_search='dfo': the first trust-region radius in a run warm-started "
+                                        "from earlier rollouts (full_radius_init: from scratch)", low=0.0,
+                                   low_open=True, before=lambda stored: stored.get("full_radius_init", 1.0)),
         "full_step_init": Option(0.3, "full_search='es': the first step, in the demos' per-weight standard "
                                       "deviations", low=0.0, low_open=True),
         "full_margin": Option(0.0, "full-space domain beyond the demos' box, in box widths", low=0.0),
@@ -281,7 +285,7 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
     def seed_indices(self) -> torch.Tensor:
         """The seed proposals' demo indices: drawn with ``seed``, or (``seed_trials="best"``) the
         ``n_seed`` demos of highest reward, best first."""
-        drawn = super().seed_indices()
+        drawn = super().seed_indices()  # also checks n_seed
         if self.options["seed_trials"] == "random":
             return drawn
         return torch.argsort(self.demo_rewards, descending=True, stable=True)[: self.n_seed]
@@ -372,7 +376,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         elif o["full_basis"] == "contexts" and self.earlier is not None:
             directions = self._context_directions()[:, :o["full_dims"]]
         self.full_dfo = SubspaceDFO(self.full_points(self.obs_W[best][None])[0], float(self.obs_R[best]),
-                                    dims=o["full_dims"], radius=o["full_radius_init"],
+                                    dims=o["full_dims"],
+                                    radius=o["full_radius_init" if self.earlier is None else "warm_radius_init"],
                                     seed=_stream(self.seed, self.n_full_restarts, 1), directions=directions,
                                     start=o["full_start"])
 
