@@ -166,7 +166,7 @@ def test_thompson_allocation_credits_each_arm_with_its_own_batches(setting):
 @pytest.mark.parametrize("design", DESIGNS)
 def test_state_round_trip_after_a_stall_continues_exactly(setting, design):
     task, data = setting
-    kwargs = dict(seed=4, stall=2, **DESIGNS[design])
+    kwargs = dict(seed=4, stall=2, seed_trials="random", **DESIGNS[design])  # random seeds: it stalls in 10
     reference = drive(build(data, **kwargs), task, data, 14, batch=2)
     first = build(data, **kwargs)
     head = drive(first, task, data, 10, batch=2) + first.ask(2)  # pending proposals travel with the state
