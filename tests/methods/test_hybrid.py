@@ -359,6 +359,16 @@ def test_seed_trials_are_the_demos_of_highest_reward_or_the_adaptive_methods_dra
         assert torch.allclose(p.weights, method.embedding.decode(method.embedding.latent[index]))
 
 
+def test_seed_trials_best_breaks_ties_in_an_order_drawn_with_the_seed():
+    W = torch.randn(12, 6, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    R = torch.tensor([-1.0] * 4 + [-2.0] * 8, dtype=torch.float64)  # four demos tie for the best
+    queues = [make_method("mi-gplvm-hybrid", W, R, seed=s, n_seed=3, latent_dim=2).seed_queue for s in range(6)]
+    assert all(set(q.tolist()) <= {0, 1, 2, 3} for q in queues)
+    assert len({tuple(q.tolist()) for q in queues}) > 1
+    again = make_method("mi-gplvm-hybrid", W, R, seed=2, n_seed=3, latent_dim=2).seed_queue
+    assert torch.equal(again, queues[2])
+
+
 def test_dfo_basis_contexts_holds_where_the_earlier_contexts_best_weights_differ(setting):
     task, data = setting
     earlier = _earlier(data, task)  # two contexts, alternating

@@ -284,11 +284,12 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
 
     def seed_indices(self) -> torch.Tensor:
         """The seed proposals' demo indices: drawn with ``seed``, or (``seed_trials="best"``) the
-        ``n_seed`` demos of highest reward, best first."""
+        ``n_seed`` demos of highest reward, best first, ties in an order drawn with ``seed``."""
         drawn = super().seed_indices()  # also checks n_seed
         if self.options["seed_trials"] == "random":
             return drawn
-        return torch.argsort(self.demo_rewards, descending=True, stable=True)[: self.n_seed]
+        order = torch.randperm(self.demo_rewards.shape[0], generator=torch.Generator().manual_seed(self.seed))
+        return order[torch.argsort(self.demo_rewards[order], descending=True, stable=True)][: self.n_seed]
 
     # ------------------------------------------------------------------ the full weight space
     def full_points(self, W: torch.Tensor) -> torch.Tensor:
