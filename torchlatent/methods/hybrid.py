@@ -134,6 +134,13 @@ def seen_context_scale(contexts: torch.Tensor, context: torch.Tensor, fallback: 
     return torch.full_like(fallback, math.e * d_max)
 
 
+def _principal(X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, int]:
+    """(Vh (r', D), S (r',), r) of the SVD of the centred rows of X (M, D), r the number of singular
+    values above 1e-9 of the largest (the numerical rank; S is in decreasing order)."""
+    _, S, Vh = torch.linalg.svd(X - X.mean(0), full_matrices=False)
+    return Vh, S, int((S > 1e-9 * S.max().clamp_min(1e-300)).sum())
+
+
 def _stream(seed: int, index: int, purpose: int) -> int:
     """A torch seed of its own for each (run seed, index, purpose)."""
     return int(np.random.SeedSequence([seed % 2**64, index, purpose]).generate_state(1)[0])
@@ -264,9 +271,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
             return super()._new_directions()
         Y = self.embedding.transform.transform(self.demo_weights)
         D = Y.shape[1]
-        _, S, Vh = torch.linalg.svd(Y - Y.mean(0), full_matrices=False)
-        keep = S > 1e-9 * S.max().clamp_min(1e-300)
-        principal, scales = Vh[keep].T, S[keep] / max(Y.shape[0] - 1, 1) ** 0.5
+        Vh, S, rank = _principal(Y)
+        principal, scales = Vh[:rank].T, S[:rank] / max(Y.shape[0] - 1, 1) ** 0.5
         Q, _ = torch.linalg.qr(torch.cat([principal, torch.eye(D, dtype=DTYPE)], 1))
         complement = Q[:, principal.shape[1]:D]
         floor = Y.std(0).median().clamp_min(1e-9) if Y.shape[0] > 1 else torch.tensor(1.0, dtype=DTYPE)
@@ -305,9 +311,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         """(D, k) the demos' k = ``latent_dim`` principal directions in demo units, each divided by
         the range of the demos' projections onto it (at most their rank)."""
         U = self.full_points(self.demo_weights)
-        _, S, Vh = torch.linalg.svd(U - U.mean(0), full_matrices=False)
-        k = max(1, min(self.options["latent_dim"], int((S > 1e-9 * S.max().clamp_min(1e-300)).sum())))
-        V = Vh[:k].T
+        Vh, _, rank = _principal(U)
+        V = Vh[:max(1, min(self.options["latent_dim"], rank))].T
         spread = (U @ V).max(0).values - (U @ V).min(0).values
         return V / spread.clamp_min(1e-9)
 
@@ -390,9 +395,8 @@ class HybridMIGPLVM(AdaptiveMIGPLVM):
         _, index = torch.unique(e.contexts, dim=0, return_inverse=True)
         bests = torch.stack([e.weights[index == j][e.rewards[index == j].argmax()]
                              for j in range(int(index.max()) + 1)])
-        U = self.full_points(bests)
-        _, S, Vh = torch.linalg.svd(U - U.mean(0), full_matrices=False)
-        return Vh[S > 1e-9 * S.max().clamp_min(1e-300)].T
+        Vh, _, rank = _principal(self.full_points(bests))
+        return Vh[:rank].T
 
     def _dfo_points(self, n: int) -> list[tuple[torch.Tensor, str, bool]]:
         """n (point, kind, planned) of the subspace search: its planned point unless that is pending
